@@ -1,0 +1,26 @@
+use common::config::ConfigArgs;
+use common::telemetry::LogArgs;
+use std::path::PathBuf;
+
+/// Step the built-in world and push tuples to the learner.
+#[derive(Debug, clap::Parser)]
+#[command(name = "actor", version)]
+pub struct Cli {
+    /// This actor's id (0-based); it seeds the actor's own worlds.
+    #[arg(long)]
+    pub id: u32,
+    /// Stop after this many env steps (0 = run until stopped).
+    #[arg(long, default_value_t = 0)]
+    pub max_steps: u64,
+    /// Where to write this actor's counters as JSON (default: <run dir>/stats/actor-<id>.json).
+    #[arg(long)]
+    pub stats_file: Option<PathBuf>,
+    /// Test hook until the affordance-driven actor lands: attach a centre-zoom long-term tuple every
+    /// K steps and resolve its Δ′/G′ by a patch K/2 steps later (0 = off).
+    #[arg(long, default_value_t = 0)]
+    pub fake_long_every: u32,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    #[command(flatten)]
+    pub log: LogArgs,
+}

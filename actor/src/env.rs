@@ -1,0 +1,70 @@
+//! The environment seen by the actor loop; the built-in world is the default adapter (MineDojo or
+//! other external environments plug in behind the same trait).
+
+use anyhow::{Context, Result};
+use common::config::WorldSection;
+use common::tuple::OBS_BYTES;
+
+pub struct StepResult {
+    pub reward: f32,
+    pub done: bool,
+    /// Death: the only end that sets c_t = 0 (success and time-outs do not).
+    pub terminal: bool,
+    pub success: bool,
+}
+
+pub trait Environment {
+    /// Start an episode in the world made from `seed`; the agent observation is then in `obs()`.
+    fn reset(&mut self, seed: u64) -> Result<()>;
+    fn step(&mut self, action: u32) -> Result<StepResult>;
+    /// o_t, 64×64×3 RGB.
+    fn obs(&self) -> &[u8];
+    fn num_actions(&self) -> u32;
+}
+
+pub struct WorldEnv {
+    env: world::Env,
+}
+
+impl WorldEnv {
+    pub fn new(cfg: &WorldSection) -> Result<Self> {
+        let task: world::TaskKind = cfg.task.parse().context("world.task")?;
+        let wc = world::WorldConfig {
+            size_x: cfg.size_x,
+            size_z: cfg.size_z,
+            height: cfg.height,
+            render_width: cfg.render_width,
+            render_height: cfg.render_height,
+            fov_deg: cfg.fov_deg,
+            ..world::WorldConfig::default()
+        };
+        let env = world::Env::new(task, wc).context("cannot build the world")?;
+        anyhow::ensure!(
+            env.obs().obs.len() == OBS_BYTES || env.obs().obs.is_empty(),
+            "the world's observation is not 64×64×3"
+        );
+        Ok(Self { env })
+    }
+
+    pub fn inner(&self) -> &world::Env {
+        &self.env
+    }
+}
+
+impl Environment for WorldEnv {
+    fn reset(&mut self, seed: u64) -> Result<()> {
+        let obs = self.env.reset(seed);
+        anyhow::ensure!(obs.obs.len() == OBS_BYTES, "the world's observation is {} bytes, not 64×64×3", obs.obs.len());
+        Ok(())
+    }
+    fn step(&mut self, action: u32) -> Result<StepResult> {
+        let out = self.env.step(action as usize)?;
+        Ok(StepResult { reward: out.reward, done: out.done, terminal: out.info.death, success: out.info.success })
+    }
+    fn obs(&self) -> &[u8] {
+        &self.env.obs().obs
+    }
+    fn num_actions(&self) -> u32 {
+        world::NUM_ACTIONS as u32
+    }
+}

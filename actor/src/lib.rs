@@ -1,0 +1,18 @@
+//! The LS-Imagine actor process: steps an environment, builds the paper's tuples and pushes them
+//! through iceoryx2 to the learner.
+
+mod cli;
+mod env;
+mod run;
+
+pub use cli::Cli;
+pub use env::{Environment, StepResult, WorldEnv};
+pub use run::run;
+
+/// The binary's entry point.
+pub fn main() -> std::process::ExitCode {
+    use clap::Parser;
+    let cli = Cli::parse();
+    common::telemetry::init("actor", &cli.log);
+    common::telemetry::exit_on_error(run(cli))
+}

@@ -1,0 +1,350 @@
+//! CPU first-person renderer: one voxel DDA ray per pixel that skips empty 4×4×4 bricks and
+//! stops at the view distance, procedural textures with distance-picked mips, face shading,
+//! sky gradient and distance fog; then sheep box models over the pixels their screen box covers.
+//! Writes RGB, semantic class and depth for the same pixels into a reused [`Frame`].
+
+use crate::blocks::{self, Block};
+use crate::entities::Sheep;
+use crate::grid::{World, BRICK};
+use crate::semantic;
+use crate::texture::{self, Textures, FACE_BOTTOM, FACE_SIDE, FACE_TOP, LEVELS};
+
+/// One rendered view. `rgb` is H×W×3 row-major, `semantic` and `depth` H×W. Depth is the
+/// distance along the ray in blocks; sky and anything past the view distance get the view distance.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Frame {
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<u8>,
+    pub semantic: Vec<u8>,
+    pub depth: Vec<f32>,
+}
+
+impl Frame {
+    pub fn new(width: usize, height: usize) -> Frame {
+        let n = width * height;
+        Frame { width, height, rgb: vec![0; n * 3], semantic: vec![0; n], depth: vec![0.0; n] }
+    }
+
+    /// Share of pixels of one class.
+    pub fn class_fraction(&self, class: u8) -> f32 {
+        if self.semantic.is_empty() {
+            return 0.0;
+        }
+        self.semantic.iter().filter(|&&c| c == class).count() as f32 / self.semantic.len() as f32
+    }
+
+    /// The semantic map in false colour, H×W×3.
+    pub fn semantic_rgb(&self) -> Vec<u8> {
+        self.semantic.iter().flat_map(|&c| semantic::false_colour(c)).collect()
+    }
+}
+
+/// Eye position and view angles in degrees. Yaw 0 looks along +z, positive yaw turns right
+/// (towards −x); positive pitch looks down.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub eye: [f32; 3],
+    pub yaw: f32,
+    pub pitch: f32,
+}
+
+/// Forward, right and up unit vectors of a view.
+pub fn basis(yaw: f32, pitch: f32) -> ([f32; 3], [f32; 3], [f32; 3]) {
+    let (sy, cy) = yaw.to_radians().sin_cos();
+    let (sp, cp) = pitch.to_radians().sin_cos();
+    let f = [-sy * cp, -sp, cy * cp];
+    let r = [-cy, 0.0, -sy];
+    let u = [-sy * sp, cp, cy * sp];
+    (f, r, u)
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Hit {
+    pub t: f32,
+    pub block: Block,
+    pub cell: [i32; 3],
+    /// Axis crossed to enter the cell (0 x, 1 y, 2 z); 3 when the ray starts inside it.
+    pub axis: usize,
+    /// Sign of the ray on that axis; the face hit is on the opposite side.
+    pub step: i32,
+}
+
+/// Voxel DDA from `o` along `d` (unit length for distances in blocks). Water is transparent when
+/// `through_water` (the eye is under water). Returns None when the ray leaves the world or
+/// passes `max_t`.
+pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water: bool) -> Option<Hit> {
+    let (sx, sz, sh) = (world.sx as i32, world.sz as i32, world.h as i32);
+    let mut c = [o[0].floor() as i32, o[1].floor() as i32, o[2].floor() as i32];
+    let step = [sign(d[0]), sign(d[1]), sign(d[2])];
+    let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
+    let tdelta = [inv[0].abs(), inv[1].abs(), inv[2].abs()];
+    let boundary = |c: i32, s: i32| (c + (s > 0) as i32) as f32;
+    let mut tmax = [0.0f32; 3];
+    for a in 0..3 {
+        tmax[a] = if step[a] == 0 { f32::INFINITY } else { (boundary(c[a], step[a]) - o[a]) * inv[a] };
+    }
+    let mut t = 0.0f32;
+    let mut axis = 3usize;
+    loop {
+        if c[0] < 0 || c[2] < 0 || c[0] >= sx || c[2] >= sz || c[1] >= sh {
+            return None;
+        }
+        if c[1] < 0 {
+            return Some(Hit { t, block: blocks::BEDROCK, cell: c, axis, step: step[axis.min(2)] });
+        }
+        let bi = world.brick_index(c[0], c[1], c[2]);
+        if !world.brick_occupied(bi) {
+            // Jump to where the ray leaves this empty brick.
+            let mut te = [f32::INFINITY; 3];
+            let mut bmin = [0i32; 3];
+            for a in 0..3 {
+                bmin[a] = c[a] & !(BRICK - 1);
+                if step[a] != 0 {
+                    let bound = if step[a] > 0 { bmin[a] + BRICK } else { bmin[a] };
+                    te[a] = (bound as f32 - o[a]) * inv[a];
+                }
+            }
+            let a = argmin(te);
+            let t_exit = te[a].max(t);
+            if t_exit > max_t {
+                return None;
+            }
+            for k in 0..3 {
+                c[k] = if k == a {
+                    if step[k] > 0 { bmin[k] + BRICK } else { bmin[k] - 1 }
+                } else {
+                    ((o[k] + d[k] * t_exit).floor() as i32).clamp(bmin[k], bmin[k] + BRICK - 1)
+                };
+                tmax[k] = if step[k] == 0 { f32::INFINITY } else { (boundary(c[k], step[k]) - o[k]) * inv[k] };
+            }
+            t = t_exit;
+            axis = a;
+            continue;
+        }
+        let b = world.get_unchecked_idx(world.index(c[0], c[1], c[2]));
+        if b != blocks::AIR && !(through_water && b == blocks::WATER) {
+            return Some(Hit { t, block: b, cell: c, axis, step: if axis < 3 { step[axis] } else { 0 } });
+        }
+        let a = argmin(tmax);
+        t = tmax[a];
+        if t > max_t {
+            return None;
+        }
+        c[a] += step[a];
+        tmax[a] += tdelta[a];
+        axis = a;
+    }
+}
+
+#[inline]
+fn sign(x: f32) -> i32 {
+    if x > 0.0 {
+        1
+    } else if x < 0.0 {
+        -1
+    } else {
+        0
+    }
+}
+
+#[inline]
+fn argmin(v: [f32; 3]) -> usize {
+    if v[0] <= v[1] && v[0] <= v[2] {
+        0
+    } else if v[1] <= v[2] {
+        1
+    } else {
+        2
+    }
+}
+
+fn frac(x: f32) -> f32 {
+    x - x.floor()
+}
+
+const SKY_HORIZON: [f32; 3] = [182.0, 208.0, 255.0];
+const SKY_ZENITH: [f32; 3] = [112.0, 160.0, 250.0];
+const WATER_FOG: [f32; 3] = [28.0, 55.0, 140.0];
+const UNDERWATER_VIEW: f32 = 14.0;
+
+/// Per-resolution precomputation: camera-space unit ray per pixel and the mip distances.
+pub struct Renderer {
+    pub width: usize,
+    pub height: usize,
+    pub view_distance: f32,
+    /// (x right, y up, z forward) unit direction per pixel.
+    rays: Vec<[f32; 3]>,
+    /// Distance from which mip level l+1 is used instead of l.
+    mip_dist: [f32; LEVELS - 1],
+    tan_x: f32,
+    tan_y: f32,
+    textures: Textures,
+}
+
+impl Renderer {
+    /// `fov_deg` is the vertical field of view; `aspect` the frustum's width/height.
+    pub fn new(width: usize, height: usize, fov_deg: f32, aspect: f32, view_distance: f32) -> Renderer {
+        let tan_y = (fov_deg.to_radians() * 0.5).tan();
+        let tan_x = tan_y * aspect;
+        let mut rays = Vec::with_capacity(width * height);
+        for j in 0..height {
+            let v = (1.0 - (j as f32 + 0.5) / height as f32 * 2.0) * tan_y;
+            for i in 0..width {
+                let u = ((i as f32 + 0.5) / width as f32 * 2.0 - 1.0) * tan_x;
+                let il = 1.0 / (1.0 + u * u + v * v).sqrt();
+                rays.push([u * il, v * il, il]);
+            }
+        }
+        // A texel of level l covers 2^l/16 blocks; use it once a pixel spans more than that.
+        let pixel_angle = 2.0 * tan_y / height as f32;
+        let mut mip_dist = [0.0; LEVELS - 1];
+        for (l, m) in mip_dist.iter_mut().enumerate() {
+            *m = (1u32 << l) as f32 / texture::TEX as f32 / pixel_angle;
+        }
+        Renderer { width, height, view_distance, rays, mip_dist, tan_x, tan_y, textures: Textures::new() }
+    }
+
+    pub fn render(&self, world: &World, sheep: &[Sheep], cam: &Camera, out: &mut Frame) {
+        let (w, h) = (self.width, self.height);
+        if out.width != w || out.height != h || out.rgb.len() != w * h * 3 {
+            *out = Frame::new(w, h);
+        }
+        let (f, r, u) = basis(cam.yaw, cam.pitch);
+        let eye = cam.eye;
+        let in_water = world.get(eye[0].floor() as i32, eye[1].floor() as i32, eye[2].floor() as i32) == blocks::WATER;
+        let max_t = if in_water { UNDERWATER_VIEW } else { self.view_distance };
+        let fog_start = if in_water { 0.0 } else { 0.4 * max_t };
+        let fog_scale = 1.0 / (max_t - fog_start);
+        for (p, ray) in self.rays.iter().enumerate() {
+            let d = [
+                r[0] * ray[0] + u[0] * ray[1] + f[0] * ray[2],
+                r[1] * ray[0] + u[1] * ray[1] + f[1] * ray[2],
+                r[2] * ray[0] + u[2] * ray[1] + f[2] * ray[2],
+            ];
+            let sky = sky_colour(d[1], in_water);
+            let (colour, class, depth) = match trace(world, eye, d, max_t, in_water) {
+                None => (sky, semantic::SKY, max_t),
+                Some(hit) => {
+                    let texel = self.shade_block(&hit, eye, d);
+                    let fog = ((hit.t - fog_start) * fog_scale).clamp(0.0, 1.0);
+                    (mix(texel, sky, fog), hit.block, hit.t)
+                }
+            };
+            out.rgb[p * 3] = colour[0] as u8;
+            out.rgb[p * 3 + 1] = colour[1] as u8;
+            out.rgb[p * 3 + 2] = colour[2] as u8;
+            out.semantic[p] = class;
+            out.depth[p] = depth;
+        }
+        for s in sheep {
+            self.draw_sheep(s, cam, (f, r, u), in_water, max_t, fog_start, out);
+        }
+    }
+
+    fn mip_level(&self, t: f32) -> usize {
+        self.mip_dist.iter().take_while(|&&d| t > d).count()
+    }
+
+    fn shade_block(&self, hit: &Hit, eye: [f32; 3], d: [f32; 3]) -> [f32; 3] {
+        let p = [eye[0] + d[0] * hit.t, eye[1] + d[1] * hit.t, eye[2] + d[2] * hit.t];
+        let (face, u, v, shade) = match hit.axis {
+            0 => (FACE_SIDE, frac(p[2]), 1.0 - frac(p[1]), 0.8),
+            2 => (FACE_SIDE, frac(p[0]), 1.0 - frac(p[1]), 0.65),
+            1 if hit.step < 0 => (FACE_TOP, frac(p[0]), frac(p[2]), 1.0),
+            1 => (FACE_BOTTOM, frac(p[0]), frac(p[2]), 0.5),
+            _ => return [20.0, 20.0, 20.0],
+        };
+        let tx = self.textures.sample(hit.block, face, u, v, self.mip_level(hit.t));
+        [tx[0] as f32 * shade, tx[1] as f32 * shade, tx[2] as f32 * shade]
+    }
+
+    /// Screen rectangle [x0, x1) × [y0, y1) that may show the sheep; None when off screen.
+    fn screen_rect(&self, s: &Sheep, cam: &Camera, (f, r, u): ([f32; 3], [f32; 3], [f32; 3])) -> Option<[usize; 4]> {
+        let p = s.pos();
+        let rad = 1.05;
+        let (mut x0, mut x1, mut y0, mut y1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+        for k in 0..8 {
+            let q = [
+                p[0] + if k & 1 == 0 { -rad } else { rad },
+                p[1] + if k & 2 == 0 { 0.0 } else { 1.4 },
+                p[2] + if k & 4 == 0 { -rad } else { rad },
+            ];
+            let rel = [q[0] - cam.eye[0], q[1] - cam.eye[1], q[2] - cam.eye[2]];
+            let z = dot(rel, f);
+            if z < 0.05 {
+                // A corner behind the eye: the projection is unbounded, test the whole screen.
+                return Some([0, self.width, 0, self.height]);
+            }
+            let sx = dot(rel, r) / z / self.tan_x;
+            let sy = dot(rel, u) / z / self.tan_y;
+            x0 = x0.min(sx);
+            x1 = x1.max(sx);
+            y0 = y0.min(sy);
+            y1 = y1.max(sy);
+        }
+        let to_px = |v: f32, n: usize| (((v + 1.0) * 0.5 * n as f32).floor().max(0.0) as usize).min(n);
+        let (px0, px1) = (to_px(x0, self.width), (to_px(x1, self.width) + 1).min(self.width));
+        // Screen y grows downward.
+        let (py0, py1) = (to_px(-y1, self.height), (to_px(-y0, self.height) + 1).min(self.height));
+        (px0 < px1 && py0 < py1).then_some([px0, px1, py0, py1])
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn draw_sheep(&self, s: &Sheep, cam: &Camera, b: ([f32; 3], [f32; 3], [f32; 3]), in_water: bool, max_t: f32, fog_start: f32, out: &mut Frame) {
+        let p = s.pos();
+        let dist2 = (p[0] - cam.eye[0]).powi(2) + (p[1] - cam.eye[1]).powi(2) + (p[2] - cam.eye[2]).powi(2);
+        if dist2 > (max_t + 2.0) * (max_t + 2.0) {
+            return;
+        }
+        let Some([x0, x1, y0, y1]) = self.screen_rect(s, cam, b) else { return };
+        let (f, r, u) = b;
+        let fog_scale = 1.0 / (max_t - fog_start);
+        for j in y0..y1 {
+            for i in x0..x1 {
+                let pi = j * self.width + i;
+                let ray = self.rays[pi];
+                let d = [
+                    r[0] * ray[0] + u[0] * ray[1] + f[0] * ray[2],
+                    r[1] * ray[0] + u[1] * ray[1] + f[1] * ray[2],
+                    r[2] * ray[0] + u[2] * ray[1] + f[2] * ray[2],
+                ];
+                let Some((t, bi, local, axis)) = s.intersect(cam.eye, d, out.depth[pi].min(max_t)) else { continue };
+                let mb = s.model()[bi];
+                let shade = [0.8, 1.0, 0.65][axis];
+                let mut c = mb.colour.map(|v| v as f32 * shade);
+                if mb.textured {
+                    // Fluffy wool: a fixed speckle pattern in model space.
+                    let q = [(local[0] * 16.0) as i32, (local[1] * 16.0) as i32, (local[2] * 16.0) as i32];
+                    let n = ((q[0].wrapping_mul(73) ^ q[1].wrapping_mul(151) ^ q[2].wrapping_mul(31)) & 7) as f32;
+                    c = c.map(|v| v - n * 3.0);
+                }
+                let fog = ((t - fog_start) * fog_scale).clamp(0.0, 1.0);
+                let colour = mix(c, sky_colour(d[1], in_water), fog);
+                out.rgb[pi * 3] = colour[0] as u8;
+                out.rgb[pi * 3 + 1] = colour[1] as u8;
+                out.rgb[pi * 3 + 2] = colour[2] as u8;
+                out.semantic[pi] = s.class();
+                out.depth[pi] = t;
+            }
+        }
+    }
+}
+
+#[inline]
+fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline]
+fn mix(a: [f32; 3], b: [f32; 3], k: f32) -> [f32; 3] {
+    [a[0] + (b[0] - a[0]) * k, a[1] + (b[1] - a[1]) * k, a[2] + (b[2] - a[2]) * k]
+}
+
+#[inline]
+fn sky_colour(dy: f32, in_water: bool) -> [f32; 3] {
+    if in_water {
+        return WATER_FOG;
+    }
+    mix(SKY_HORIZON, SKY_ZENITH, dy.clamp(0.0, 1.0))
+}

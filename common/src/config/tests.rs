@@ -1,0 +1,59 @@
+use super::*;
+use std::io::Write;
+
+fn load_text(text: &str) -> Result<Config, ConfigError> {
+    let mut f = tempfile::NamedTempFile::new().unwrap();
+    f.write_all(text.as_bytes()).unwrap();
+    Config::load(None, Some(f.path()), &[])
+}
+
+#[test]
+fn every_preset_loads_and_validates() {
+    for (name, _) in PRESETS {
+        let c = Config::load(Some(name), None, &[]).unwrap();
+        assert_eq!(&c.preset, name);
+    }
+    assert_eq!(Config::load(Some("tiny"), None, &[]).unwrap().replay.batch, 4);
+}
+
+#[test]
+fn layers_apply_in_order() {
+    let c = Config::load(Some("tiny"), None, &["replay.batch=7".into(), "world.task=wool".into()]).unwrap();
+    assert_eq!(c.replay.batch, 7);
+    assert_eq!(c.world.task, "wool");
+    assert_eq!(c.replay.seq_len, 8, "preset value kept");
+    let c = load_text("preset = \"tiny\"\n[replay]\nseq_len = 12\n").unwrap();
+    assert_eq!((c.preset.as_str(), c.replay.seq_len, c.replay.batch), ("tiny", 12, 4));
+}
+
+#[test]
+fn unknown_key_is_named() {
+    let e = load_text("[replay]\nbatchsize = 3\n").unwrap_err().to_string();
+    assert!(e.contains("batchsize") && e.contains("replay"), "{e}");
+    assert!(!e.contains('\n'), "one line: {e}");
+}
+
+#[test]
+fn wrong_type_names_key_and_value() {
+    let e = load_text("[replay]\nbatch = \"sixteen\"\n").unwrap_err().to_string();
+    assert!(e.contains("replay.batch") && e.contains("sixteen"), "{e}");
+}
+
+#[test]
+fn impossible_values_are_refused() {
+    let e = Config::load(None, None, &["replay.batch=0".into()]).unwrap_err().to_string();
+    assert!(e.contains("replay.batch = 0") && e.contains("between"), "{e}");
+    let e = Config::load(None, None, &["world.task=\"diamonds\"".into()]).unwrap_err().to_string();
+    assert!(e.contains("world.task") && e.contains("diamonds") && e.contains("wool"), "{e}");
+    let e = Config::load(Some("huge"), None, &[]).unwrap_err().to_string();
+    assert!(e.contains("huge") && e.contains("tiny"), "{e}");
+    let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
+    assert!(e.contains("section.key=value"), "{e}");
+}
+
+#[test]
+fn round_trips_through_toml() {
+    let c = Config::load(Some("tiny"), None, &[]).unwrap();
+    let back: Config = toml::from_str(&c.to_toml()).unwrap();
+    assert_eq!(c, back);
+}

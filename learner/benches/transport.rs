@@ -1,0 +1,250 @@
+//! Transport benchmark: short tuples from 1, 2 and 4 sender processes into the learner's replay,
+//! iceoryx2 (this project's transport) against a Unix-domain-socket transport of the same bytes, in
+//! one run, with the receiving (learner) process's CPU time for each.
+//!
+//!   cargo bench -p learner --bench transport [-- --tuples 20000]
+//!
+//! The bench re-executes itself as the sender processes (LSI_BENCH_ROLE=sender), so every figure
+//! crosses a real process boundary.
+
+use common::config::TransportConfig;
+use common::service::Services;
+use common::shutdown::Shutdown;
+use common::tuple::{checksum, decode, flags, Received, ShortTuple, StepKey, TupleHeader, TupleKind};
+use learner::replay::Replay;
+use std::io::{Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+const EPISODE_LEN: u32 = 500;
+const REPLAY_CAPACITY: usize = 20_000;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if std::env::var("LSI_BENCH_ROLE").as_deref() == Ok("sender") {
+        return sender(&args);
+    }
+    let tuples: usize = arg(&args, "--tuples").unwrap_or(20_000);
+    println!("| transport | senders | tuples/s | MB/s | learner CPU (% of one core) | learner CPU µs/tuple |");
+    println!("|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    for n in [1usize, 2, 4] {
+        for t in ["iceoryx2", "uds"] {
+            let r = run(t, n, tuples);
+            println!(
+                "| {t} | {n} | {:.0} | {:.0} | {:.0} % | {:.1} |",
+                r.rate,
+                r.rate * std::mem::size_of::<ShortTuple>() as f64 / 1e6,
+                100.0 * r.cpu / r.wall,
+                1e6 * r.cpu / r.count as f64
+            );
+            rows.push((t, n, r));
+        }
+    }
+    for n in [1usize, 2, 4] {
+        let ice = &rows.iter().find(|(t, m, _)| *t == "iceoryx2" && *m == n).unwrap().2;
+        let uds = &rows.iter().find(|(t, m, _)| *t == "uds" && *m == n).unwrap().2;
+        println!(
+            "{n} sender(s): iceoryx2/uds rate {:.2}×, learner CPU per tuple {:.2}×",
+            ice.rate / uds.rate,
+            (ice.cpu / ice.count as f64) / (uds.cpu / uds.count as f64)
+        );
+    }
+}
+
+fn arg(args: &[String], name: &str) -> Option<usize> {
+    args.iter().position(|a| a == name).and_then(|i| args.get(i + 1)).and_then(|v| v.parse().ok())
+}
+
+struct Result {
+    count: usize,
+    wall: f64,
+    cpu: f64,
+    rate: f64,
+}
+
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage fills a plain struct.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    tv(ru.ru_utime) + tv(ru.ru_stime)
+}
+
+fn transport_cfg() -> TransportConfig {
+    TransportConfig {
+        prefix: String::new(),
+        subscriber_buffer: 256,
+        verify_checksums: true,
+        shm_dir: "/dev/shm".into(),
+        max_weights_mib: 1,
+    }
+}
+
+fn spawn_senders(transport: &str, n: usize, per: usize, prefix: &str) -> Vec<Child> {
+    (0..n)
+        .map(|id| {
+            Command::new(std::env::current_exe().unwrap())
+                .env("LSI_BENCH_ROLE", "sender")
+                .args(["--transport", transport, "--id", &id.to_string(), "--count", &per.to_string(), "--prefix", prefix, "--n", &n.to_string()])
+                .spawn()
+                .expect("spawn sender")
+        })
+        .collect()
+}
+
+fn run(transport: &str, n: usize, total: usize) -> Result {
+    let per = total / n;
+    let prefix = format!("bench-{}-{transport}-{n}", std::process::id());
+    let mut replay = Replay::new(REPLAY_CAPACITY);
+    let expected = per * n;
+    let mut got = 0usize;
+    let mut first: Option<(Instant, f64)> = None;
+    let mut children;
+    match transport {
+        "iceoryx2" => {
+            let services = Services::new("bench-learner", &prefix, n, &transport_cfg()).unwrap();
+            let mut rx = services.tuple_receiver().unwrap();
+            children = spawn_senders(transport, n, per, &prefix);
+            while got < expected {
+                let k = rx
+                    .drain(1024, |h, m| {
+                        if let Ok(Received::Short(t)) = m {
+                            replay.insert_short(t).unwrap();
+                        } else {
+                            panic!("bad message from {}", h.actor);
+                        }
+                    })
+                    .unwrap();
+                if k > 0 && first.is_none() {
+                    first = Some((Instant::now(), cpu_seconds()));
+                }
+                got += k;
+                if k == 0 {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+        _ => {
+            let path = std::env::temp_dir().join(format!("{prefix}.sock"));
+            let _ = std::fs::remove_file(&path);
+            let listener = UnixListener::bind(&path).unwrap();
+            children = spawn_senders(transport, n, per, &path.display().to_string());
+            let mut conns: Vec<Conn> = (0..n).map(|_| Conn::new(listener.accept().unwrap().0)).collect();
+            let mut fds: Vec<libc::pollfd> = conns.iter().map(|c| libc::pollfd { fd: c.fd(), events: libc::POLLIN, revents: 0 }).collect();
+            while got < expected {
+                // SAFETY: fds is a valid array of pollfd.
+                unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as _, 100) };
+                for (i, c) in conns.iter_mut().enumerate() {
+                    if fds[i].revents & (libc::POLLIN | libc::POLLHUP) == 0 {
+                        continue;
+                    }
+                    got += c.read_ready(&mut replay);
+                    if first.is_none() && got > 0 {
+                        first = Some((Instant::now(), cpu_seconds()));
+                    }
+                }
+            }
+            let _ = std::fs::remove_file(&path);
+        }
+    }
+    let (t0, c0) = first.unwrap();
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = cpu_seconds() - c0;
+    for c in &mut children {
+        c.wait().unwrap();
+    }
+    assert_eq!(got, expected);
+    Result { count: got, wall, cpu, rate: got as f64 / wall }
+}
+
+/// One socket connection. Messages are read one at a time into an 8-aligned buffer, decoded in
+/// place and copied once into the replay: the same single copy the iceoryx2 path makes, plus the
+/// kernel's copy through the socket.
+struct Conn {
+    s: UnixStream,
+    buf: Vec<u64>,
+    filled: usize,
+}
+
+const HDR: usize = std::mem::size_of::<TupleHeader>();
+const BODY: usize = std::mem::size_of::<ShortTuple>();
+
+impl Conn {
+    fn new(s: UnixStream) -> Self {
+        s.set_nonblocking(true).unwrap();
+        Self { s, buf: vec![0; (HDR + BODY) / 8], filled: 0 }
+    }
+    fn fd(&self) -> i32 {
+        use std::os::fd::AsRawFd;
+        self.s.as_raw_fd()
+    }
+    fn read_ready(&mut self, replay: &mut Replay) -> usize {
+        let mut done = 0;
+        loop {
+            let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut self.buf);
+            match self.s.read(&mut bytes[self.filled..]) {
+                Ok(0) => return done,
+                Ok(k) => self.filled += k,
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return done,
+                Err(e) => panic!("{e}"),
+            }
+            if self.filled == HDR + BODY {
+                let bytes: &[u8] = bytemuck::cast_slice(&self.buf);
+                let mut h = TupleHeader::default();
+                // SAFETY: TupleHeader is repr(C) plain data; these bytes came from one.
+                unsafe { std::ptr::copy_nonoverlapping(bytes.as_ptr(), &mut h as *mut _ as *mut u8, HDR) };
+                match decode(&h, &bytes[HDR..], true) {
+                    Ok(Received::Short(t)) => replay.insert_short(t).unwrap(),
+                    _ => panic!("bad message"),
+                }
+                self.filled = 0;
+                done += 1;
+            }
+        }
+    }
+}
+
+fn sender(args: &[String]) {
+    let s = |name: &str| args.iter().position(|a| a == name).map(|i| args[i + 1].clone()).unwrap();
+    let id: u32 = s("--id").parse().unwrap();
+    let count: usize = s("--count").parse().unwrap();
+    let n: usize = s("--n").parse().unwrap();
+    let mut t: ShortTuple = bytemuck::Zeroable::zeroed();
+    for (i, b) in t.obs.iter_mut().enumerate() {
+        *b = (i as u32).wrapping_mul(2654435761).wrapping_add(id) as u8;
+    }
+    let episode = 0xbe7c_0000_0000 | u64::from(id);
+    let next = |t: &mut ShortTuple, i: usize| {
+        let step = (i as u32) % EPISODE_LEN;
+        t.key = StepKey { episode: episode + (i as u64 / EPISODE_LEN as u64) * 16, actor: id, step };
+        t.flags = if step == 0 { flags::IS_FIRST } else { 0 } | if step == EPISODE_LEN - 1 { flags::IS_LAST } else { 0 };
+        t.obs[0] = i as u8;
+    };
+    if s("--transport") == "iceoryx2" {
+        let services = Services::new(&format!("bench-actor-{id}"), &s("--prefix"), n, &transport_cfg()).unwrap();
+        let mut tx = services.tuple_sender(id, 1, Shutdown::manual()).unwrap();
+        for i in 0..count {
+            tx.send_with(|b: &mut ShortTuple| {
+                *b = t;
+                next(b, i);
+            })
+            .unwrap();
+        }
+    } else {
+        let mut sock = UnixStream::connect(s("--prefix")).unwrap();
+        let mut msg = vec![0u8; HDR + BODY];
+        for i in 0..count {
+            next(&mut t, i);
+            let body = bytemuck::bytes_of(&t);
+            let h = TupleHeader { kind: TupleKind::Short as u32, actor: id, seq: i as u64, incarnation: 1, checksum: checksum(body), body_len: BODY as u32 };
+            // SAFETY: TupleHeader is repr(C) plain data.
+            let hb = unsafe { std::slice::from_raw_parts(&h as *const _ as *const u8, HDR) };
+            msg[..HDR].copy_from_slice(hb);
+            msg[HDR..].copy_from_slice(body);
+            sock.write_all(&msg).unwrap();
+        }
+    }
+    std::thread::sleep(Duration::from_millis(50));
+}

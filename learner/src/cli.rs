@@ -1,0 +1,37 @@
+use common::config::ConfigArgs;
+use common::telemetry::LogArgs;
+use std::path::PathBuf;
+
+/// Receive tuples from the actors into the replay and train on them.
+#[derive(Debug, clap::Parser)]
+#[command(name = "learner", version)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Option<Cmd>,
+    /// Where to write the learner's counters as JSON (default: <run dir>/stats/learner.json).
+    #[arg(long)]
+    pub stats_file: Option<PathBuf>,
+    /// Reload the replay from the run's MCAP episodes before serving.
+    #[arg(long)]
+    pub reload: bool,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    #[command(flatten)]
+    pub log: LogArgs,
+}
+
+#[derive(Clone, Debug, clap::Subcommand)]
+pub enum Cmd {
+    /// Load and validate the config (all layers), print it as TOML, and exit.
+    CheckConfig,
+    /// Print one status line of a run (from its stats files).
+    Status {
+        #[arg(long)]
+        run_dir: PathBuf,
+    },
+    /// Load a directory of MCAP episodes into a replay and print its digest and size as JSON.
+    Digest {
+        /// Directory holding *.mcap episodes (e.g. <run dir>/episodes).
+        dir: PathBuf,
+    },
+}

@@ -1,0 +1,70 @@
+//! From received messages into the replay: sequence checks per actor incarnation (exactly once),
+//! then one copy of each body into the replay's storage.
+
+use crate::replay::Replay;
+use common::stats::{LearnerStats, ReceivedFrom};
+use common::tuple::{DecodeError, Received, TupleHeader};
+
+#[derive(Default)]
+pub struct Ingest {
+    pub stats: LearnerStats,
+    warned_bad: u64,
+}
+
+impl Ingest {
+    pub fn handle(&mut self, h: &TupleHeader, msg: Result<Received<'_>, DecodeError>, replay: &mut Replay) {
+        let from = self
+            .stats
+            .from
+            .entry(format!("{}-{:016x}", h.actor, h.incarnation))
+            .or_insert_with(|| ReceivedFrom { actor: h.actor, ..Default::default() });
+        // One publisher's messages arrive in order, so a seq below the expected one is a repeat.
+        if h.seq < from.next_seq {
+            from.duplicates += 1;
+            return;
+        }
+        from.gaps += h.seq - from.next_seq;
+        from.next_seq = h.seq + 1;
+        let res = match msg {
+            Err(e) => {
+                self.stats.bad_messages += 1;
+                if self.warned_bad < 10 {
+                    tracing::warn!(actor = h.actor, seq = h.seq, "rejected a message: {e}");
+                    self.warned_bad += 1;
+                }
+                return;
+            }
+            Ok(Received::Short(t)) => {
+                from.short += 1;
+                replay.insert_short(t)
+            }
+            Ok(Received::Long(t)) => {
+                from.long += 1;
+                replay.insert_long(t)
+            }
+            Ok(Received::Patch(p)) => {
+                from.patch += 1;
+                replay.apply_patch(p)
+            }
+        };
+        if let Err(e) = res {
+            self.stats.rejected_by_replay += 1;
+            if self.stats.rejected_by_replay <= 10 {
+                tracing::warn!(actor = h.actor, seq = h.seq, "replay refused a tuple: {e}");
+            }
+        }
+    }
+
+    /// "a0=120 a1=118 …": tuples per actor id (all incarnations), for the log.
+    pub fn per_actor_summary(&self) -> String {
+        let mut per: std::collections::BTreeMap<u32, u64> = Default::default();
+        for f in self.stats.from.values() {
+            *per.entry(f.actor).or_default() += f.short + f.long + f.patch;
+        }
+        per.iter().map(|(a, n)| format!("a{a}={n}")).collect::<Vec<_>>().join(" ")
+    }
+
+    pub fn total(&self) -> u64 {
+        self.stats.from.values().map(|f| f.short + f.long + f.patch).sum()
+    }
+}

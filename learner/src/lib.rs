@@ -1,0 +1,25 @@
+//! The LS-Imagine learner process: keeps the replay, trains the world model and the actor-critic,
+//! broadcasts policy weights.
+
+mod cli;
+mod ingest;
+mod run;
+mod status;
+mod writer;
+pub mod replay;
+
+pub use cli::{Cli, Cmd};
+pub use ingest::Ingest;
+
+/// The binary's entry point.
+pub fn main() -> std::process::ExitCode {
+    use clap::Parser;
+    let cli = Cli::parse();
+    common::telemetry::init("learner", &cli.log);
+    common::telemetry::exit_on_error(match cli.cmd.clone() {
+        None => run::serve(cli),
+        Some(Cmd::Digest { dir }) => run::digest(&dir),
+        Some(Cmd::CheckConfig) => cli.config.load().map(|c| print!("{}", c.to_toml())).map_err(Into::into),
+        Some(Cmd::Status { run_dir }) => status::print(&run_dir),
+    })
+}

@@ -1,0 +1,64 @@
+//! Bad input gets one clear line naming what is wrong and a non-zero exit, never a panic.
+
+use std::process::Command;
+use tests::{workspace_root, Run};
+
+fn fails_with(run: &Run, name: &str, args: &[&str], needles: &[&str]) {
+    let out = run.output(name, args).unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{name} {args:?} succeeded");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    let last = err.lines().rfind(|l| l.starts_with("error")).unwrap_or_else(|| panic!("no error line in: {err}"));
+    for n in needles {
+        assert!(last.contains(n), "{n:?} not in {last:?}");
+    }
+}
+
+fn config_file(run: &Run, text: &str) -> String {
+    let p = run.path().join("bad.toml");
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+#[test]
+fn unknown_key() {
+    let run = Run::new("badkey", 1);
+    let f = config_file(&run, "[replay]\nbatchsize = 4\n");
+    fails_with(&run, "learner", &["--config", &f], &["batchsize", "replay"]);
+    fails_with(&run, "actor", &["--id", "0", "--config", &f], &["batchsize"]);
+}
+
+#[test]
+fn wrong_type() {
+    let run = Run::new("badtype", 1);
+    let f = config_file(&run, "[learner]\ntrain_ratio = \"lots\"\n");
+    fails_with(&run, "learner", &["--config", &f], &["learner.train_ratio", "lots"]);
+}
+
+#[test]
+fn impossible_value() {
+    let run = Run::new("badval", 1);
+    fails_with(&run, "learner", &["--set", "replay.seq_len=1"], &["replay.seq_len = 1"]);
+    fails_with(&run, "actor", &["--id", "0", "--set", "world.task=\"diamonds\""], &["world.task", "diamonds"]);
+    fails_with(&run, "annotator", &["--set", "actor.count=0"], &["actor.count = 0"]);
+}
+
+#[test]
+fn too_little_shared_memory() {
+    let run = Run::new("shm", 1);
+    // A queue this deep needs far more than any /dev/shm has: the check must refuse before mapping.
+    fails_with(&run, "learner", &["--set", "transport.subscriber_buffer=1000000"], &["too little shared memory", "MiB"]);
+}
+
+#[test]
+fn missing_libtorch() {
+    let out = Command::new(workspace_root().join("deploy/setup.sh"))
+        .arg("--check")
+        .env("LSI_LIBTORCH", "/nonexistent/libtorch")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("libtorch not found at /nonexistent/libtorch"), "{err}");
+}
