@@ -1,6 +1,7 @@
 //! The LS-Imagine actor process: steps an environment, builds the paper's tuples and pushes them
 //! through iceoryx2 to the learner.
 
+pub mod affordance;
 mod cli;
 mod env;
 mod run;

@@ -42,6 +42,12 @@ pub struct EpisodeData {
 }
 
 impl EpisodeData {
+    /// What every episode must satisfy to be written, read or imported: one actor and episode,
+    /// consecutive steps, long tuples sorted, unique and attached to steps of the episode.
+    pub fn check(&self) -> Result<(), String> {
+        write::validate(self)
+    }
+
     /// Byte equality of every tuple: the tuples hold arrays too large for a derived `PartialEq`.
     pub fn bytes_eq(&self, other: &Self) -> bool {
         bytemuck::cast_slice::<_, u8>(&self.steps) == bytemuck::cast_slice::<_, u8>(&other.steps)

@@ -34,6 +34,8 @@ pub struct Config {
     pub transport: TransportConfig,
     pub replay: ReplayConfig,
     pub learner: LearnerConfig,
+    pub model: ModelConfig,
+    pub behaviour: BehaviourConfig,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -111,6 +113,65 @@ pub struct LearnerConfig {
     pub save_episodes: bool,
 }
 
+/// Sizes and losses of the long short-term world model (paper §3.3, reference §2).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// GRU (deterministic) state size.
+    pub deter: usize,
+    /// Hidden size of the RSSM's input/prior/posterior layers.
+    pub hidden: usize,
+    /// Number of categorical latents and classes per latent.
+    pub stoch: usize,
+    pub classes: usize,
+    /// Units and layers of the MLP heads (reward, end, jump, intrinsic, Δ, G, actor).
+    pub units: usize,
+    pub layers: usize,
+    /// Layers of the critic (the reference's torch port really uses 2, see reference §2.4).
+    pub critic_layers: usize,
+    /// Channels of the first CNN stage (doubles per stage).
+    pub cnn_depth: usize,
+    /// Units and layers of the `obs_reward` MLP encoder (0 layers = none).
+    pub mlp_enc_units: usize,
+    pub mlp_enc_layers: usize,
+    pub unimix: f64,
+    pub free_nats: f64,
+    pub dyn_scale: f64,
+    pub rep_scale: f64,
+    /// β_long: weight of the long-term branch's head losses.
+    pub long_term_weight: f64,
+    pub lr: f64,
+    pub eps: f64,
+    pub grad_clip: f64,
+    /// Ablation: pure DreamerV3, no jumps and no long-term branch.
+    pub no_long_term: bool,
+}
+
+/// Behaviour learning over mixed long/short imagination (paper §3.4, reference §5.5, §6).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BehaviourConfig {
+    /// Imagined states including the start (reference 15).
+    pub horizon: usize,
+    pub gamma: f64,
+    pub lambda: f64,
+    pub entropy: f64,
+    pub actor_lr: f64,
+    pub critic_lr: f64,
+    pub eps: f64,
+    pub grad_clip: f64,
+    pub slow_critic_tau: f64,
+    /// Divide advantages by the 5th–95th percentile range (DreamerV3); false = the torch port's
+    /// unnormalised REINFORCE.
+    pub return_norm: bool,
+    /// Take the long-term step when p·(1−e) > 0.5 and U < jump_prob (Appendix C.4: 0.7).
+    pub jump_prob: f64,
+    /// "series" (default) or "parallel" imagination pathway.
+    pub pathway: String,
+    /// Ablation: drop the intrinsic (affordance) reward.
+    pub no_intrinsic: bool,
+}
+
 impl Default for Config {
     fn default() -> Self {
         Self {
@@ -140,6 +201,42 @@ impl Default for Config {
                 device: "cpu".into(),
                 torch_threads: 1,
                 save_episodes: true,
+            },
+            model: ModelConfig {
+                deter: 512,
+                hidden: 512,
+                stoch: 32,
+                classes: 32,
+                units: 512,
+                layers: 2,
+                critic_layers: 2,
+                cnn_depth: 32,
+                mlp_enc_units: 256,
+                mlp_enc_layers: 2,
+                unimix: 0.01,
+                free_nats: 1.0,
+                dyn_scale: 0.5,
+                rep_scale: 0.1,
+                long_term_weight: 1.0,
+                lr: 1e-4,
+                eps: 1e-8,
+                grad_clip: 1000.0,
+                no_long_term: false,
+            },
+            behaviour: BehaviourConfig {
+                horizon: 15,
+                gamma: 0.997,
+                lambda: 0.95,
+                entropy: 3e-4,
+                actor_lr: 3e-5,
+                critic_lr: 3e-5,
+                eps: 1e-5,
+                grad_clip: 100.0,
+                slow_critic_tau: 0.02,
+                return_norm: true,
+                jump_prob: 0.7,
+                pathway: "series".into(),
+                no_intrinsic: false,
             },
         }
     }

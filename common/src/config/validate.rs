@@ -54,6 +54,29 @@ impl Config {
             return Err(bad("learner.device", format!("{:?}", l.device), "one of cpu, cuda"));
         }
         range("learner.torch_threads", l.torch_threads, 1, 256)?;
+        let m = &self.model;
+        range("model.deter", m.deter, 8, 16384)?;
+        range("model.hidden", m.hidden, 8, 16384)?;
+        range("model.stoch", m.stoch, 1, 256)?;
+        range("model.classes", m.classes, 2, 256)?;
+        range("model.units", m.units, 8, 16384)?;
+        range("model.layers", m.layers, 1, 16)?;
+        range("model.critic_layers", m.critic_layers, 1, 16)?;
+        range("model.cnn_depth", m.cnn_depth, 4, 512)?;
+        range("model.mlp_enc_layers", m.mlp_enc_layers, 0, 16)?;
+        range("model.unimix", m.unimix, 0.0, 0.5)?;
+        range("model.free_nats", m.free_nats, 0.0, 100.0)?;
+        range("model.lr", m.lr, 1e-8, 1.0)?;
+        let b = &self.behaviour;
+        range("behaviour.horizon", b.horizon, 2, 1024)?;
+        range("behaviour.gamma", b.gamma, 0.0, 1.0)?;
+        range("behaviour.lambda", b.lambda, 0.0, 1.0)?;
+        range("behaviour.jump_prob", b.jump_prob, 0.0, 1.0)?;
+        range("behaviour.actor_lr", b.actor_lr, 1e-8, 1.0)?;
+        range("behaviour.critic_lr", b.critic_lr, 1e-8, 1.0)?;
+        if !["series", "parallel"].contains(&b.pathway.as_str()) {
+            return Err(bad("behaviour.pathway", format!("{:?}", b.pathway), "one of series, parallel"));
+        }
         Ok(())
     }
 }

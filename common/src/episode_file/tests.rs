@@ -61,11 +61,11 @@ fn written(dir: &Path, ep: &EpisodeData) -> PathBuf {
 fn round_trip_keeps_every_byte() {
     let dir = tempfile::tempdir().unwrap();
     let ep = synthetic_episode(7, 3, 0xdead_beef_0123_4567, 37, 5);
-    assert_eq!(ep.long.len(), 7);
+    assert_eq!(ep.long.len(), 8);
     let path = written(dir.path(), &ep);
     assert_eq!(path.file_name().unwrap(), "a003-edeadbeef01234567-00037.mcap");
     let back = read_episode(&path).unwrap();
-    assert_eq!((back.steps.len(), back.long.len()), (37, 7));
+    assert_eq!((back.steps.len(), back.long.len()), (37, 8));
     assert!(back.bytes_eq(&ep));
 }
 

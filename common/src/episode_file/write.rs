@@ -10,8 +10,6 @@ use super::layout::long_as_short;
 use super::{log_time, topic, EpisodeData, EpisodeFileError};
 use crate::tuple::ShortTuple;
 
-/// Checks what the file layout relies on: one actor and episode, consecutive steps, and long
-/// tuples sorted, unique and attached to steps of the episode.
 pub(super) fn validate(ep: &EpisodeData) -> Result<(), String> {
     let first = ep.steps.first().ok_or("no steps")?.key;
     for (i, t) in ep.steps.iter().enumerate() {
