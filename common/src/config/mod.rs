@@ -2,10 +2,12 @@
 //! preset (`paper`, `cpu`, `tiny`), the user's file, then `--set key=value` overrides — and every
 //! value is validated at start-up with a message naming the key, the value and what is allowed.
 
+mod annotator;
 mod cli;
 mod merge;
 mod validate;
 
+pub use annotator::AnnotatorConfig;
 pub use cli::ConfigArgs;
 
 use serde::{Deserialize, Serialize};
@@ -36,6 +38,7 @@ pub struct Config {
     pub learner: LearnerConfig,
     pub model: ModelConfig,
     pub behaviour: BehaviourConfig,
+    pub annotator: AnnotatorConfig,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -238,6 +241,7 @@ impl Default for Config {
                 pathway: "series".into(),
                 no_intrinsic: false,
             },
+            annotator: AnnotatorConfig::default(),
         }
     }
 }

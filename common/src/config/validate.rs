@@ -77,6 +77,7 @@ impl Config {
         if !["series", "parallel"].contains(&b.pathway.as_str()) {
             return Err(bad("behaviour.pathway", format!("{:?}", b.pathway), "one of series, parallel"));
         }
+        self.annotator.validate()?;
         Ok(())
     }
 }
