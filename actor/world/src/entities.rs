@@ -71,6 +71,29 @@ pub const SHEARED_MODEL: [ModelBox; 7] = [
     LEGS[3],
 ];
 
+/// Box around both models, tested first.
+const MODEL_BOUNDS: ModelBox = mb([-0.45, 0.0, -0.65], [0.45, 1.3, 1.0], WOOL, false);
+
+/// Ray (origin, inverse direction) against a box: entry distance and entry axis, if the ray
+/// enters it before `limit`.
+#[inline]
+fn slab(b: &ModelBox, lo: [f32; 3], inv: [f32; 3], limit: f32) -> Option<(f32, usize)> {
+    let mut t0 = 0.0f32;
+    let mut t1 = limit;
+    let mut axis = 0;
+    for a in 0..3 {
+        let ta = (b.min[a] - lo[a]) * inv[a];
+        let tb = (b.max[a] - lo[a]) * inv[a];
+        let (tn, tf) = if ta < tb { (ta, tb) } else { (tb, ta) };
+        if tn > t0 {
+            t0 = tn;
+            axis = a;
+        }
+        t1 = t1.min(tf);
+    }
+    (t0 <= t1 && t0 < limit && !t0.is_nan()).then_some((t0, axis))
+}
+
 impl Sheep {
     pub fn new(pos: [f32; 3], yaw: f32) -> Sheep {
         Sheep { body: Body::new(pos, SHEEP_HALF_WIDTH, SHEEP_HEIGHT), yaw, sheared: false, walking: false, timer: 0 }
@@ -127,30 +150,28 @@ impl Sheep {
     /// Ray against the model: nearest hit distance (in units of `dir`), box index and local
     /// hit point, if within `t_max`.
     pub fn intersect(&self, origin: [f32; 3], dir: [f32; 3], t_max: f32) -> Option<(f32, usize, [f32; 3], usize)> {
-        let (s, c) = self.yaw.to_radians().sin_cos();
+        self.intersect_rot(self.rotation(), origin, dir, t_max)
+    }
+
+    /// (sin, cos) of the yaw, computed once per frame by the renderer.
+    pub fn rotation(&self) -> (f32, f32) {
+        self.yaw.to_radians().sin_cos()
+    }
+
+    pub fn intersect_rot(&self, (s, c): (f32, f32), origin: [f32; 3], dir: [f32; 3], t_max: f32) -> Option<(f32, usize, [f32; 3], usize)> {
         // Model axes in world space: right = (-c, 0, -s), forward = (-s, 0, c).
         let p = self.body.pos;
         let d0 = [origin[0] - p[0], origin[1] - p[1], origin[2] - p[2]];
         let lo = [-c * d0[0] - s * d0[2], d0[1], -s * d0[0] + c * d0[2]];
         let ld = [-c * dir[0] - s * dir[2], dir[1], -s * dir[0] + c * dir[2]];
         let inv = [1.0 / ld[0], 1.0 / ld[1], 1.0 / ld[2]];
+        if slab(&MODEL_BOUNDS, lo, inv, t_max).is_none() {
+            return None;
+        }
         let mut best: Option<(f32, usize, [f32; 3], usize)> = None;
         let mut limit = t_max;
         for (bi, b) in self.model().iter().enumerate() {
-            let mut t0 = 0.0f32;
-            let mut t1 = limit;
-            let mut axis = 0;
-            for a in 0..3 {
-                let ta = (b.min[a] - lo[a]) * inv[a];
-                let tb = (b.max[a] - lo[a]) * inv[a];
-                let (tn, tf) = if ta < tb { (ta, tb) } else { (tb, ta) };
-                if tn > t0 {
-                    t0 = tn;
-                    axis = a;
-                }
-                t1 = t1.min(tf);
-            }
-            if t0 <= t1 && t0 < limit && !t0.is_nan() {
+            if let Some((t0, axis)) = slab(b, lo, inv, limit) {
                 limit = t0;
                 let hit = [lo[0] + ld[0] * t0, lo[1] + ld[1] * t0, lo[2] + ld[2] * t0];
                 best = Some((t0, bi, hit, axis));

@@ -5,7 +5,7 @@ use crate::blocks::{self, Block};
 
 /// Side of the cubic bricks of the occupancy grid.
 pub const BRICK: i32 = 4;
-const BRICK_SHIFT: i32 = 2;
+pub const BRICK_SHIFT: i32 = 2;
 
 #[derive(Clone)]
 pub struct World {
@@ -21,6 +21,10 @@ pub struct World {
     pub(crate) bh: usize,
     biomes: Vec<Biome>,
     pub sea_level: i32,
+    /// Highest non-air y per 4×4 column of bricks, index `bx*bsz + bz` (never lowered either).
+    col_top: Vec<i32>,
+    /// No block above this height (never lowered when blocks are removed; rays only need a bound).
+    max_top: i32,
 }
 
 impl World {
@@ -38,6 +42,8 @@ impl World {
             bh,
             biomes: vec![Biome::Plains; sx * sz],
             sea_level,
+            max_top: -1,
+            col_top: vec![-1; bsx * bsz],
         }
     }
 
@@ -49,6 +55,12 @@ impl World {
     #[inline]
     pub(crate) fn index(&self, x: i32, y: i32, z: i32) -> usize {
         (x as usize * self.sz + z as usize) * self.h + y as usize
+    }
+
+    /// Index distance between neighbouring cells along x.
+    #[inline]
+    pub(crate) fn stride_x(&self) -> usize {
+        self.sz * self.h
     }
 
     #[inline]
@@ -73,6 +85,17 @@ impl World {
         self.blocks[i]
     }
 
+    /// Highest block of the 4×4 brick column holding (x, z); cells must be in bounds.
+    #[inline]
+    pub(crate) fn column_top(&self, x: i32, z: i32) -> i32 {
+        self.col_top[(x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize]
+    }
+
+    #[inline]
+    pub fn max_top(&self) -> i32 {
+        self.max_top
+    }
+
     #[inline]
     pub(crate) fn brick_occupied(&self, bi: usize) -> bool {
         self.bricks[bi] != 0
@@ -88,6 +111,11 @@ impl World {
             return;
         }
         self.blocks[i] = b;
+        if b != blocks::AIR {
+            self.max_top = self.max_top.max(y);
+            let ci = (x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize;
+            self.col_top[ci] = self.col_top[ci].max(y);
+        }
         let bi = self.brick_index(x, y, z);
         if old == blocks::AIR {
             self.bricks[bi] += 1;
@@ -105,6 +133,8 @@ impl World {
     /// Rebuilds the occupancy grid after bulk column writes.
     pub(crate) fn rebuild_bricks(&mut self) {
         self.bricks.iter_mut().for_each(|c| *c = 0);
+        self.col_top.iter_mut().for_each(|c| *c = -1);
+        self.max_top = -1;
         for x in 0..self.sx as i32 {
             for z in 0..self.sz as i32 {
                 let base = self.index(x, 0, z);
@@ -112,6 +142,9 @@ impl World {
                     if self.blocks[base + y as usize] != blocks::AIR {
                         let bi = self.brick_index(x, y, z);
                         self.bricks[bi] += 1;
+                        self.max_top = self.max_top.max(y);
+                        let ci = (x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize;
+                        self.col_top[ci] = self.col_top[ci].max(y);
                     }
                 }
             }

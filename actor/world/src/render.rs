@@ -5,7 +5,7 @@
 
 use crate::blocks::{self, Block};
 use crate::entities::Sheep;
-use crate::grid::{World, BRICK};
+use crate::grid::{World, BRICK, BRICK_SHIFT};
 use crate::semantic;
 use crate::texture::{self, Textures, FACE_BOTTOM, FACE_SIDE, FACE_TOP, LEVELS};
 
@@ -73,36 +73,47 @@ pub struct Hit {
 /// Voxel DDA from `o` along `d` (unit length for distances in blocks). Water is transparent when
 /// `through_water` (the eye is under water). Returns None when the ray leaves the world or
 /// passes `max_t`.
+///
+/// Empty space is skipped in boxes: above the highest block of a 4×4 column of bricks the whole
+/// column is empty (this is what makes sky and horizon rays cheap), and an empty 4×4×4 brick is
+/// crossed in one jump. Cells are stepped one by one only near surfaces.
 pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water: bool) -> Option<Hit> {
     let (sx, sz, sh) = (world.sx as i32, world.sz as i32, world.h as i32);
-    let mut c = [o[0].floor() as i32, o[1].floor() as i32, o[2].floor() as i32];
+    let mut c = [floor_i(o[0]), floor_i(o[1]), floor_i(o[2])];
+    let top = world.max_top();
     let step = [sign(d[0]), sign(d[1]), sign(d[2])];
     let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
     let tdelta = [inv[0].abs(), inv[1].abs(), inv[2].abs()];
-    let boundary = |c: i32, s: i32| (c + (s > 0) as i32) as f32;
     let mut tmax = [0.0f32; 3];
-    for a in 0..3 {
-        tmax[a] = if step[a] == 0 { f32::INFINITY } else { (boundary(c[a], step[a]) - o[a]) * inv[a] };
-    }
+    set_tmax(&mut tmax, c, o, step, inv);
     let mut t = 0.0f32;
     let mut axis = 3usize;
     loop {
-        if c[0] < 0 || c[2] < 0 || c[0] >= sx || c[2] >= sz || c[1] >= sh {
+        // Out of the world's box, or above everything while rising: nothing more to hit.
+        if c[0] < 0 || c[2] < 0 || c[0] >= sx || c[2] >= sz || c[1] >= sh || (c[1] > top && step[1] >= 0) {
             return None;
         }
         if c[1] < 0 {
             return Some(Hit { t, block: blocks::BEDROCK, cell: c, axis, step: step[axis.min(2)] });
         }
-        let bi = world.brick_index(c[0], c[1], c[2]);
-        if !world.brick_occupied(bi) {
-            // Jump to where the ray leaves this empty brick.
+        let col_top = world.column_top(c[0], c[2]);
+        let bx = c[0] & !(BRICK - 1);
+        let bz = c[2] & !(BRICK - 1);
+        let skip_box = if c[1] > col_top {
+            Some(([bx, col_top + 1, bz], [bx + BRICK, sh, bz + BRICK]))
+        } else if !world.brick_occupied(world.brick_index(c[0], c[1], c[2])) {
+            let by = c[1] & !(BRICK - 1);
+            Some(([bx, by, bz], [bx + BRICK, by + BRICK, bz + BRICK]))
+        } else {
+            None
+        };
+        if let Some((bmin, bmax)) = skip_box {
             let mut te = [f32::INFINITY; 3];
-            let mut bmin = [0i32; 3];
             for a in 0..3 {
-                bmin[a] = c[a] & !(BRICK - 1);
-                if step[a] != 0 {
-                    let bound = if step[a] > 0 { bmin[a] + BRICK } else { bmin[a] };
-                    te[a] = (bound as f32 - o[a]) * inv[a];
+                if step[a] > 0 {
+                    te[a] = (bmax[a] as f32 - o[a]) * inv[a];
+                } else if step[a] < 0 {
+                    te[a] = (bmin[a] as f32 - o[a]) * inv[a];
                 }
             }
             let a = argmin(te);
@@ -112,29 +123,55 @@ pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water:
             }
             for k in 0..3 {
                 c[k] = if k == a {
-                    if step[k] > 0 { bmin[k] + BRICK } else { bmin[k] - 1 }
+                    if step[k] > 0 { bmax[k] } else { bmin[k] - 1 }
                 } else {
-                    ((o[k] + d[k] * t_exit).floor() as i32).clamp(bmin[k], bmin[k] + BRICK - 1)
+                    floor_i(o[k] + d[k] * t_exit).clamp(bmin[k], bmax[k] - 1)
                 };
-                tmax[k] = if step[k] == 0 { f32::INFINITY } else { (boundary(c[k], step[k]) - o[k]) * inv[k] };
             }
+            set_tmax(&mut tmax, c, o, step, inv);
             t = t_exit;
             axis = a;
             continue;
         }
-        let b = world.get_unchecked_idx(world.index(c[0], c[1], c[2]));
-        if b != blocks::AIR && !(through_water && b == blocks::WATER) {
-            return Some(Hit { t, block: b, cell: c, axis, step: if axis < 3 { step[axis] } else { 0 } });
+        // Occupied brick: step cell by cell until a hit or until the ray leaves the brick.
+        let see_through = if through_water { blocks::WATER } else { blocks::AIR };
+        let stride = [step[0] as isize * world.stride_x() as isize, step[1] as isize, step[2] as isize * world.h as isize];
+        let brick = [c[0] >> BRICK_SHIFT, c[1] >> BRICK_SHIFT, c[2] >> BRICK_SHIFT];
+        let mut idx = world.index(c[0], c[1], c[2]) as isize;
+        loop {
+            let b = world.get_unchecked_idx(idx as usize);
+            if b != blocks::AIR && b != see_through {
+                return Some(Hit { t, block: b, cell: c, axis, step: if axis < 3 { step[axis] } else { 0 } });
+            }
+            let a = argmin(tmax);
+            t = tmax[a];
+            if t > max_t {
+                return None;
+            }
+            c[a] += step[a];
+            tmax[a] += tdelta[a];
+            axis = a;
+            if c[a] >> BRICK_SHIFT != brick[a] {
+                break;
+            }
+            idx += stride[a];
         }
-        let a = argmin(tmax);
-        t = tmax[a];
-        if t > max_t {
-            return None;
-        }
-        c[a] += step[a];
-        tmax[a] += tdelta[a];
-        axis = a;
     }
+}
+
+/// Distance along the ray to the next cell boundary on each axis, from cell `c`.
+#[inline]
+fn set_tmax(tmax: &mut [f32; 3], c: [i32; 3], o: [f32; 3], step: [i32; 3], inv: [f32; 3]) {
+    for a in 0..3 {
+        tmax[a] = if step[a] == 0 { f32::INFINITY } else { ((c[a] + (step[a] > 0) as i32) as f32 - o[a]) * inv[a] };
+    }
+}
+
+/// `floor` without a libm call (the x86-64 baseline has no rounding instruction).
+#[inline]
+pub(crate) fn floor_i(x: f32) -> i32 {
+    let i = x as i32;
+    if (i as f32) > x { i - 1 } else { i }
 }
 
 #[inline]
@@ -160,7 +197,7 @@ fn argmin(v: [f32; 3]) -> usize {
 }
 
 fn frac(x: f32) -> f32 {
-    x - x.floor()
+    x - floor_i(x) as f32
 }
 
 const SKY_HORIZON: [f32; 3] = [182.0, 208.0, 255.0];
@@ -217,11 +254,7 @@ impl Renderer {
         let fog_start = if in_water { 0.0 } else { 0.4 * max_t };
         let fog_scale = 1.0 / (max_t - fog_start);
         for (p, ray) in self.rays.iter().enumerate() {
-            let d = [
-                r[0] * ray[0] + u[0] * ray[1] + f[0] * ray[2],
-                r[1] * ray[0] + u[1] * ray[1] + f[1] * ray[2],
-                r[2] * ray[0] + u[2] * ray[1] + f[2] * ray[2],
-            ];
+            let d = to_world(*ray, f, r, u);
             let sky = sky_colour(d[1], in_water);
             let (colour, class, depth) = match trace(world, eye, d, max_t, in_water) {
                 None => (sky, semantic::SKY, max_t),
@@ -264,6 +297,7 @@ impl Renderer {
         let p = s.pos();
         let rad = 1.05;
         let (mut x0, mut x1, mut y0, mut y1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+        let mut behind = 0;
         for k in 0..8 {
             let q = [
                 p[0] + if k & 1 == 0 { -rad } else { rad },
@@ -273,8 +307,8 @@ impl Renderer {
             let rel = [q[0] - cam.eye[0], q[1] - cam.eye[1], q[2] - cam.eye[2]];
             let z = dot(rel, f);
             if z < 0.05 {
-                // A corner behind the eye: the projection is unbounded, test the whole screen.
-                return Some([0, self.width, 0, self.height]);
+                behind += 1;
+                continue;
             }
             let sx = dot(rel, r) / z / self.tan_x;
             let sy = dot(rel, u) / z / self.tan_y;
@@ -282,6 +316,13 @@ impl Renderer {
             x1 = x1.max(sx);
             y0 = y0.min(sy);
             y1 = y1.max(sy);
+        }
+        if behind == 8 {
+            return None;
+        }
+        if behind > 0 {
+            // Straddles the eye plane: the projection is unbounded, test the whole screen.
+            return Some([0, self.width, 0, self.height]);
         }
         let to_px = |v: f32, n: usize| (((v + 1.0) * 0.5 * n as f32).floor().max(0.0) as usize).min(n);
         let (px0, px1) = (to_px(x0, self.width), (to_px(x1, self.width) + 1).min(self.width));
@@ -300,16 +341,13 @@ impl Renderer {
         let Some([x0, x1, y0, y1]) = self.screen_rect(s, cam, b) else { return };
         let (f, r, u) = b;
         let fog_scale = 1.0 / (max_t - fog_start);
+        let rot = s.rotation();
         for j in y0..y1 {
             for i in x0..x1 {
                 let pi = j * self.width + i;
                 let ray = self.rays[pi];
-                let d = [
-                    r[0] * ray[0] + u[0] * ray[1] + f[0] * ray[2],
-                    r[1] * ray[0] + u[1] * ray[1] + f[1] * ray[2],
-                    r[2] * ray[0] + u[2] * ray[1] + f[2] * ray[2],
-                ];
-                let Some((t, bi, local, axis)) = s.intersect(cam.eye, d, out.depth[pi].min(max_t)) else { continue };
+                let d = to_world(ray, f, r, u);
+                let Some((t, bi, local, axis)) = s.intersect_rot(rot, cam.eye, d, out.depth[pi].min(max_t)) else { continue };
                 let mb = s.model()[bi];
                 let shade = [0.8, 1.0, 0.65][axis];
                 let mut c = mb.colour.map(|v| v as f32 * shade);
@@ -329,6 +367,16 @@ impl Renderer {
             }
         }
     }
+}
+
+/// Camera-space direction (x right, y up, z forward) in world space.
+#[inline]
+fn to_world(ray: [f32; 3], f: [f32; 3], r: [f32; 3], u: [f32; 3]) -> [f32; 3] {
+    [
+        r[0] * ray[0] + u[0] * ray[1] + f[0] * ray[2],
+        r[1] * ray[0] + u[1] * ray[1] + f[1] * ray[2],
+        r[2] * ray[0] + u[2] * ray[1] + f[2] * ray[2],
+    ]
 }
 
 #[inline]

@@ -89,11 +89,7 @@ impl ScriptedPolicy {
     }
 
     pub fn act(&mut self, env: &Env) -> usize {
-        let a = self.decide(env);
-        if std::env::var_os("SCRIPTED_DEBUG").is_some() {
-            eprintln!("{:?} {} {:?} pos {:?} yaw {:.0} pitch {:.0} goal {:?} next {}/{} dig {:?} explore {} stuck {}", env.agent().body, env.step_count(), a, env.agent().pos(), env.agent().yaw, env.agent().pitch, self.goal, self.next, self.path.len(), self.dig, self.explore, self.stuck);
-        }
-        a as usize
+        self.decide(env) as usize
     }
 
     fn decide(&mut self, env: &Env) -> Action {

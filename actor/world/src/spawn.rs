@@ -106,6 +106,11 @@ pub fn choose_spawn(world: &World, nav: &NavGrid, sheep: &mut Vec<Sheep>, spec: 
         }
         let relax = if attempt < 400 { 1.0 } else { 2.0 };
         if let Some(d) = rule.place_sheep_at {
+            // The placed sheep must be the nearest: no herd grazing next to the spawn.
+            let crowded = sheep.iter().any(|s| (s.pos()[0] - px).powi(2) + (s.pos()[2] - pz).powi(2) < (d - 3.0).powi(2));
+            if crowded && attempt < 500 {
+                continue;
+            }
             let a = rng.random_range(0.0..std::f32::consts::TAU);
             let r = d + rng.random_range(-2.0..2.0);
             let (tx, tz) = ((px + a.cos() * r).floor() as i32, (pz + a.sin() * r).floor() as i32);

@@ -75,7 +75,7 @@ pub const TASKS: [TaskSpec; 5] = [
         target: Target::Block(blocks::WATER),
         success_item: Item::WaterBucket,
         use_item_on_target: true,
-        spawn: SpawnRule { biomes: LAND, min_dist: 6.0, max_dist: 20.0, place_sheep_at: None },
+        spawn: SpawnRule { biomes: LAND, min_dist: 10.0, max_dist: 24.0, place_sheep_at: None },
     },
     TaskSpec {
         kind: TaskKind::Sand,
@@ -86,7 +86,7 @@ pub const TASKS: [TaskSpec; 5] = [
         target: Target::Block(blocks::SAND),
         success_item: Item::Sand,
         use_item_on_target: false,
-        spawn: SpawnRule { biomes: &[Biome::Plains, Biome::Forest, Biome::Hills], min_dist: 6.0, max_dist: 20.0, place_sheep_at: None },
+        spawn: SpawnRule { biomes: &[Biome::Plains, Biome::Forest, Biome::Hills], min_dist: 10.0, max_dist: 24.0, place_sheep_at: None },
     },
     TaskSpec {
         kind: TaskKind::Wool,

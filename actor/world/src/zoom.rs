@@ -37,15 +37,26 @@ pub fn crop_resize_rgb(f: &Frame, r: Rect) -> Vec<u8> {
 
 /// Semantic map of `r` resized back to the frame's size (nearest neighbour).
 pub fn crop_resize_semantic(f: &Frame, r: Rect) -> Vec<u8> {
-    let mut out = Vec::with_capacity(f.width * f.height);
-    for j in 0..f.height {
-        let sy = r.y + ((j as f32 + 0.5) * r.h as f32 / f.height as f32) as usize;
-        for i in 0..f.width {
-            let sx = r.x + ((i as f32 + 0.5) * r.w as f32 / f.width as f32) as usize;
-            out.push(f.semantic[sy.min(f.height - 1) * f.width + sx.min(f.width - 1)]);
+    crop_resize_labels(&f.semantic, f.width, f.height, r)
+}
+
+/// Any per-pixel label map (width × height) cropped to `r` and resized back, nearest neighbour.
+pub fn crop_resize_labels(labels: &[u8], width: usize, height: usize, r: Rect) -> Vec<u8> {
+    let mut out = Vec::with_capacity(width * height);
+    for j in 0..height {
+        let sy = r.y + ((j as f32 + 0.5) * r.h as f32 / height as f32) as usize;
+        for i in 0..width {
+            let sx = r.x + ((i as f32 + 0.5) * r.w as f32 / width as f32) as usize;
+            out.push(labels.get(sy.min(height - 1) * width + sx.min(width - 1)).copied().unwrap_or(0));
         }
     }
     out
+}
+
+/// 1 where a pixel shows `class` at a depth within ±`band` (relative) of `depth`, else 0: the
+/// target object itself rather than every object of its class.
+pub fn instance_mask(f: &Frame, class: u8, depth: f32, band: f32) -> Vec<u8> {
+    f.semantic.iter().zip(&f.depth).map(|(&c, &d)| (c == class && (d - depth).abs() <= band * depth) as u8).collect()
 }
 
 /// Intersection over union of one class in two label maps; 0 when neither has it.

@@ -1,4 +1,8 @@
-//! The `[annotator]` section: virtual exploration, the relevance scorer, the U-Net, the service.
+//! The `[annotator]` section: data collection, virtual exploration, the relevance scorer, the
+//! multimodal U-Net, its training and the map service. `Default` is the cpu preset.
+//!
+//! Where the paper and the reference code disagree, the field says which one the default follows
+//! and which value gives the other (docs/annotator.md has the table).
 
 use super::ConfigError;
 use serde::{Deserialize, Serialize};
@@ -12,11 +16,68 @@ pub struct AnnotatorConfig {
     pub torchscript_path: String,
     /// Random-agent frames collected per task for annotation (paper: 2,000).
     pub frames_per_task: usize,
+    /// Frames per task collected from a disjoint seed range, for eval only.
+    pub heldout_frames_per_task: usize,
+    /// Random-agent steps per episode, and keep every `collect_every`-th frame of it.
+    pub collect_episode_steps: usize,
+    pub collect_every: usize,
+    /// Frames per MCAP part file: the unit of resumption of collect and annotate.
+    pub part_frames: usize,
+
+    /// Sliding box side as a share of the frame's width and height (paper: 15 %).
+    pub window_frac: f64,
+    /// Box positions per axis (paper: 9).
+    pub grid: usize,
+    /// Zoom frames per position, full frame → box (paper: 16).
+    pub zoom_frames: usize,
+    /// Zoom frames i ≥ this write the window's score into their box. Reference: i² > 150, i.e. 13
+    /// (boxes of frames 13, 14, 15); the paper's "region of the sliding window" alone is 15.
+    pub write_from_frame: usize,
+    /// Added to the cover count when averaging: 0 = the paper's plain average; reference 0.1.
+    pub fuse_guard: f64,
+    /// Gaussian blur kernel = the window size rounded down to odd, times this (reference: 37×23 on
+    /// 256×160, i.e. 1.0); 0 = no blur.
+    pub blur_scale: f64,
+    /// Normalisation label = sigmoid(gain·(x − center)) (reference: 1.2, 21.8 on MineCLIP logits).
+    pub sigmoid_gain: f64,
+    pub sigmoid_center: f64,
+    /// Semantic scorer: mean target fill over zoom frames i ≥ this ("the later frames")...
+    pub semantic_from_frame: usize,
+    /// ...mapped to a MineCLIP-like logit base + scale·fill, so the reference's sigmoid applies.
+    pub semantic_logit_base: f64,
+    pub semantic_logit_scale: f64,
+
     /// Side of the U-Net's square input (paper preset 224, cpu 64).
     pub unet_input: usize,
+    /// Patch size of the patch embedding (paper: 4).
+    pub unet_patch: usize,
+    /// Channels C of the first stage (paper: 96); doubles at each patch merging.
+    pub unet_embed: usize,
+    /// Swin blocks per encoder stage; the last stage is the bottleneck. Decoder mirrors them.
+    pub unet_depths: Vec<usize>,
+    /// Attention heads per stage.
+    pub unet_heads: Vec<usize>,
+    /// Attention window side in tokens (paper: 7).
+    pub unet_window: usize,
+    /// Width of the instruction's token features.
+    pub text_dim: usize,
+    /// Instruction tokens kept (words beyond are dropped).
+    pub text_max_tokens: usize,
+    /// Training: epochs over the annotated frames, Adam learning rate, batch, seed.
+    pub epochs: usize,
+    pub lr: f64,
+    pub batch: usize,
+    pub train_seed: u64,
+    /// libtorch intra-op threads for train/eval/serve.
+    pub torch_threads: usize,
+    /// Held-out frames drawn in the (frame | annotation | U-Net map) PNG strip.
+    pub strip_frames: usize,
+
     /// Requests answered in one forward pass at most, and how long the first waits for company.
     pub serve_max_batch: usize,
     pub serve_max_wait_us: u64,
+    /// How often the service looks for a new U-Net checkpoint, in seconds.
+    pub serve_reload_s: f64,
 }
 
 impl Default for AnnotatorConfig {
@@ -25,26 +86,101 @@ impl Default for AnnotatorConfig {
             scorer: "semantic".into(),
             torchscript_path: String::new(),
             frames_per_task: 2000,
+            heldout_frames_per_task: 200,
+            collect_episode_steps: 200,
+            collect_every: 8,
+            part_frames: 250,
+            window_frac: 0.15,
+            grid: 9,
+            zoom_frames: 16,
+            write_from_frame: 13,
+            fuse_guard: 0.0,
+            blur_scale: 1.0,
+            sigmoid_gain: 1.2,
+            sigmoid_center: 21.8,
+            semantic_from_frame: 8,
+            semantic_logit_base: 18.0,
+            semantic_logit_scale: 16.0,
             unet_input: 64,
+            unet_patch: 4,
+            unet_embed: 32,
+            unet_depths: vec![2, 2, 2],
+            unet_heads: vec![2, 4, 8],
+            unet_window: 4,
+            text_dim: 32,
+            text_max_tokens: 8,
+            epochs: 30,
+            lr: 2e-3,
+            batch: 32,
+            train_seed: 1234,
+            torch_threads: 1,
+            strip_frames: 6,
             serve_max_batch: 32,
             serve_max_wait_us: 2000,
+            serve_reload_s: 5.0,
         }
     }
 }
 
 impl AnnotatorConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |k: &str, v: String, allowed: &str| Err(ConfigError(format!("annotator.{k} = {v} is not allowed: {allowed}")));
         if !["semantic", "torchscript"].contains(&self.scorer.as_str()) {
-            return Err(ConfigError(format!("annotator.scorer = {:?} is not allowed: one of semantic, torchscript", self.scorer)));
+            return bad("scorer", format!("{:?}", self.scorer), "one of semantic, torchscript");
         }
         if self.scorer == "torchscript" && self.torchscript_path.is_empty() {
             return Err(ConfigError("annotator.torchscript_path is empty but annotator.scorer = \"torchscript\" needs a model file".into()));
         }
+        if !(self.window_frac > 0.0 && self.window_frac <= 1.0) {
+            return bad("window_frac", self.window_frac.to_string(), "in (0, 1]");
+        }
+        if !(1..=64).contains(&self.grid) {
+            return bad("grid", self.grid.to_string(), "between 1 and 64");
+        }
+        if !(2..=64).contains(&self.zoom_frames) {
+            return bad("zoom_frames", self.zoom_frames.to_string(), "between 2 and 64");
+        }
+        if self.write_from_frame >= self.zoom_frames {
+            return bad("write_from_frame", self.write_from_frame.to_string(), "below annotator.zoom_frames");
+        }
+        if self.semantic_from_frame >= self.zoom_frames {
+            return bad("semantic_from_frame", self.semantic_from_frame.to_string(), "below annotator.zoom_frames");
+        }
+        if !(self.fuse_guard >= 0.0 && self.fuse_guard.is_finite()) {
+            return bad("fuse_guard", self.fuse_guard.to_string(), "finite and ≥ 0");
+        }
+        if !(self.blur_scale >= 0.0 && self.blur_scale <= 10.0) {
+            return bad("blur_scale", self.blur_scale.to_string(), "in [0, 10]");
+        }
+        if self.collect_every == 0 || self.collect_episode_steps == 0 || self.part_frames == 0 {
+            return bad("collect_every/collect_episode_steps/part_frames", "0".into(), "at least 1");
+        }
         if !(16..=1024).contains(&self.unet_input) || self.unet_input % 16 != 0 {
-            return Err(ConfigError(format!("annotator.unet_input = {} is not allowed: a multiple of 16 between 16 and 1024", self.unet_input)));
+            return bad("unet_input", self.unet_input.to_string(), "a multiple of 16 between 16 and 1024");
+        }
+        if self.unet_depths.is_empty() || self.unet_depths.len() != self.unet_heads.len() {
+            return bad("unet_depths", format!("{:?}", self.unet_depths), "non-empty, as long as annotator.unet_heads");
+        }
+        let tokens = self.unet_input / self.unet_patch.max(1);
+        if self.unet_patch == 0 || self.unet_input % self.unet_patch != 0 || tokens % (1 << (self.unet_depths.len() - 1)) != 0 {
+            return bad("unet_patch", self.unet_patch.to_string(), "divides unet_input, and the token grid halves cleanly at every stage");
+        }
+        for (s, &h) in self.unet_heads.iter().enumerate() {
+            if h == 0 || (self.unet_embed << s) % h != 0 {
+                return bad("unet_heads", format!("{:?}", self.unet_heads), "each divides its stage's channels unet_embed·2^stage");
+            }
+        }
+        if self.unet_window == 0 || self.text_dim == 0 || self.text_max_tokens == 0 || self.batch == 0 {
+            return bad("unet_window/text_dim/text_max_tokens/batch", "0".into(), "at least 1");
+        }
+        if !(self.lr > 0.0 && self.lr < 1.0) {
+            return bad("lr", self.lr.to_string(), "in (0, 1)");
         }
         if !(1..=1024).contains(&self.serve_max_batch) {
-            return Err(ConfigError(format!("annotator.serve_max_batch = {} is not allowed: between 1 and 1024", self.serve_max_batch)));
+            return bad("serve_max_batch", self.serve_max_batch.to_string(), "between 1 and 1024");
+        }
+        if !(1..=64).contains(&self.torch_threads) {
+            return bad("torch_threads", self.torch_threads.to_string(), "between 1 and 64");
         }
         Ok(())
     }

@@ -86,14 +86,9 @@ fn channels_and_schemas_are_declared_for_foxglove() {
     seen.sort();
     let img = |t: &str| (t.to_string(), "json".to_string(), "foxglove.CompressedImage".to_string(), "jsonschema".to_string());
     let step = |t: &str| (t.to_string(), "json".to_string(), "lsi.Step".to_string(), "jsonschema".to_string());
-    assert_eq!(
-        seen,
-        vec![img("/affordance"), step("/long/step"), img("/long/affordance"), img("/long/obs"), img("/obs"), step("/step")]
-            .into_iter()
-            .collect::<std::collections::BTreeSet<_>>()
-            .into_iter()
-            .collect::<Vec<_>>()
-    );
+    let mut want = vec![img("/obs"), img("/affordance"), step("/step"), img("/long/obs"), img("/long/affordance"), step("/long/step")];
+    want.sort();
+    assert_eq!(seen, want);
     for s in summary.schemas.values() {
         serde_json::from_slice::<serde_json::Value>(&s.data).expect("schemas are valid JSON");
     }

@@ -40,6 +40,9 @@ enum Cmd {
         width: usize,
         #[arg(long, default_value_t = 160)]
         height: usize,
+        /// Stop once the task's target class covers this share of the frame (0 = never).
+        #[arg(long, default_value_t = 0.0)]
+        stop_when_visible: f32,
     },
     /// Success rate of a policy over seeds 0..episodes.
     Eval {
@@ -90,7 +93,7 @@ fn save_frame(f: &Frame, dir: &std::path::Path, step: u32) -> Result<()> {
 
 fn main() -> Result<()> {
     match Cli::parse().cmd {
-        Cmd::Render { task, seed, steps, out, policy, every, width, height } => {
+        Cmd::Render { task, seed, steps, out, policy, every, width, height, stop_when_visible } => {
             let task = TaskKind::from_str(&task)?;
             let cfg = WorldConfig { render_width: width, render_height: height, ..Default::default() };
             let mut env = Env::new(task, cfg)?;
@@ -103,8 +106,13 @@ fn main() -> Result<()> {
                 let a = policy.act(&env);
                 let r = env.step(a)?;
                 let s = r.info.step;
-                if s % every.max(1) == 0 || r.done || s == steps {
+                let visible = stop_when_visible > 0.0 && env.obs().frame.class_fraction(task.target_class()) >= stop_when_visible;
+                if s % every.max(1) == 0 || r.done || s == steps || visible {
                     save_frame(&env.obs().frame, &out, s)?;
+                }
+                if visible {
+                    println!("target covers {:.0}% of the frame at step {s}", 100.0 * env.obs().frame.class_fraction(task.target_class()));
+                    break;
                 }
                 if r.done {
                     println!("done at step {s}: success {} death {} timeout {}; inventory {}", r.info.success, r.info.death, r.info.timeout, r.info.inventory);
