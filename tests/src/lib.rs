@@ -71,7 +71,8 @@ impl Run {
 
     pub fn command(&self, name: &str, args: &[&str]) -> Command {
         let mut c = Command::new(bin(name));
-        c.args(args).args(self.common_args());
+        // Test-specific flags come last so they override the run's shared ones.
+        c.args(self.common_args()).args(args);
         c.env("OMP_NUM_THREADS", "1").env("RUST_LOG", "info");
         c
     }
@@ -144,9 +145,22 @@ impl Run {
         }
     }
 
-    /// Run a one-shot command of this run to completion.
+    /// Run a one-shot command of this run to completion (killed after a minute: a test must not hang).
     pub fn output(&self, name: &str, args: &[&str]) -> Result<Output> {
-        Ok(self.command(name, args).output()?)
+        let child = self.command(name, args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn()?;
+        let pid = child.id() as i32;
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(child.wait_with_output());
+        });
+        match rx.recv_timeout(Duration::from_secs(60)) {
+            Ok(out) => Ok(out?),
+            Err(_) => {
+                // SAFETY: plain kill(2) of our own child.
+                unsafe { libc::kill(pid, libc::SIGKILL) };
+                bail!("{name} {args:?} did not finish within 60 s")
+            }
+        }
     }
 }
 

@@ -1,0 +1,185 @@
+//! Behaviour learning (paper §3.4, Eq. 9–10; reference §6): a categorical actor, a two-hot
+//! critic with a slow EMA copy, trained on mixed imagination.
+
+use crate::dist::{categorical_entropy, unimix_logits, TwoHot, BINS};
+use crate::heads::Head;
+use crate::imagination::{imagine, ImagineSettings, Imagined};
+use crate::layers::OutInit;
+use crate::optim::Adam;
+use crate::returns::{lambda_return, trajectory_weights, PercentileEma};
+use crate::rssm::LatentState;
+use crate::world_model::WorldModel;
+use common::config::{BehaviourConfig, ModelConfig};
+use common::tuple::NUM_ACTIONS;
+use tch::{nn::{Path, VarStore}, Device, Kind, Tensor};
+
+pub const ACTIONS: i64 = NUM_ACTIONS as i64;
+
+#[derive(Debug)]
+pub struct Actor {
+    pub head: Head,
+    unimix: f64,
+}
+
+impl Actor {
+    pub fn new(p: &Path, m: &ModelConfig, feat: i64) -> Self {
+        Self { head: Head::new(p, feat, m.units as i64, m.layers, ACTIONS, OutInit::Uniform(1.0)), unimix: m.unimix }
+    }
+
+    /// Unimixed log π(·|s) [.., 12].
+    pub fn log_probs(&self, feat: &Tensor) -> Tensor {
+        unimix_logits(&self.head.forward(feat), self.unimix)
+    }
+
+    /// a ~ π(·|s), i64 [..].
+    pub fn sample(&self, feat: &Tensor) -> Tensor {
+        let lp = self.log_probs(feat);
+        let shape = lp.size();
+        lp.exp().reshape([-1, ACTIONS]).multinomial(1, true).reshape(&shape[..shape.len() - 1])
+    }
+
+    /// argmax π(·|s) (greedy evaluation).
+    pub fn mode(&self, feat: &Tensor) -> Tensor {
+        self.head.forward(feat).argmax(-1, false)
+    }
+}
+
+#[derive(Debug)]
+pub struct Critic {
+    pub head: Head,
+}
+
+impl Critic {
+    pub fn new(p: &Path, m: &ModelConfig, feat: i64) -> Self {
+        Self { head: Head::new(p, feat, m.units as i64, m.critic_layers, BINS, OutInit::Zero) }
+    }
+}
+
+/// Eq. 10: −sg[(1−ĵ_t)·w_t·A_t]·log π(a_t|ŝ_t) − η·H[π(ŝ_t)], averaged over t and trajectories.
+/// `log_probs` [H, M, A] (with grad), `action` [H, M] i64, `adv` the (normalised) advantage,
+/// `jump`, `weight` [H, M]. The entropy is neither masked nor weighted (reference §6).
+pub fn actor_loss(log_probs: &Tensor, action: &Tensor, adv: &Tensor, jump: &Tensor, weight: &Tensor, entropy: f64) -> (Tensor, Tensor) {
+    let logp = log_probs.gather(-1, &action.unsqueeze(-1), false).squeeze_dim(-1);
+    let coef = ((-jump + 1.0) * weight * adv).detach();
+    let ent = categorical_entropy(log_probs);
+    let loss = (-(coef * logp) - &ent * entropy).mean(Kind::Float);
+    (loss, ent.mean(Kind::Float))
+}
+
+/// Eq. 9 plus the slow-critic regulariser: mean of w_t·[−ln p(R_t|ŝ_t) − ln p(v_slow(ŝ_t)|ŝ_t)].
+pub fn critic_loss(twohot: &TwoHot, logits: &Tensor, returns: &Tensor, slow_mode: &Tensor, weight: &Tensor) -> Tensor {
+    let nll = -(twohot.log_prob(logits, &returns.detach()) + twohot.log_prob(logits, &slow_mode.detach()));
+    (nll * weight.detach()).mean(Kind::Float)
+}
+
+pub const BEH_TERMS: [&str; 11] = [
+    "actor_loss", "critic_loss", "actor_entropy", "return_mean", "value_mean", "return_scale",
+    "imag_reward_mean", "jump_rate", "imag_delta_mean", "actor_grad_norm", "critic_grad_norm",
+];
+
+pub struct Behaviour {
+    pub actor_vs: VarStore,
+    pub critic_vs: VarStore,
+    pub slow_vs: VarStore,
+    pub actor: Actor,
+    pub critic: Critic,
+    pub slow: Critic,
+    pub actor_opt: Adam,
+    pub critic_opt: Adam,
+    pub norm: PercentileEma,
+    pub cfg: BehaviourConfig,
+    pub allow_jumps: bool,
+}
+
+impl Behaviour {
+    pub fn new(m: &ModelConfig, b: &BehaviourConfig, feat: i64, device: Device) -> anyhow::Result<Self> {
+        let actor_vs = VarStore::new(device);
+        let critic_vs = VarStore::new(device);
+        let mut slow_vs = VarStore::new(device);
+        let actor = Actor::new(&(actor_vs.root() / "actor"), m, feat);
+        let critic = Critic::new(&(critic_vs.root() / "critic"), m, feat);
+        let slow = Critic::new(&(slow_vs.root() / "critic"), m, feat);
+        slow_vs.copy(&critic_vs)?;
+        slow_vs.freeze();
+        let actor_opt = Adam::new(&actor_vs, b.actor_lr, b.eps, b.grad_clip)?;
+        let critic_opt = Adam::new(&critic_vs, b.critic_lr, b.eps, b.grad_clip)?;
+        Ok(Self {
+            actor_vs,
+            critic_vs,
+            slow_vs,
+            actor,
+            critic,
+            slow,
+            actor_opt,
+            critic_opt,
+            norm: PercentileEma::new(device),
+            cfg: b.clone(),
+            allow_jumps: !m.no_long_term,
+        })
+    }
+
+    pub fn settings(&self) -> ImagineSettings {
+        ImagineSettings {
+            horizon: self.cfg.horizon,
+            gamma: self.cfg.gamma,
+            jump_prob: self.cfg.jump_prob,
+            allow_jumps: self.allow_jumps,
+            intrinsic: !self.cfg.no_intrinsic,
+        }
+    }
+
+    /// slow ← (1−τ)·slow + τ·critic.
+    fn update_slow(&mut self) {
+        let tau = self.cfg.slow_critic_tau;
+        tch::no_grad(|| {
+            let src = self.critic_vs.variables();
+            for (name, mut dst) in self.slow_vs.variables() {
+                let _ = dst.lerp_(&src[&name], tau);
+            }
+        });
+    }
+
+    /// Targets of one imagined batch: (returns [H,M], values [L,M], weights [L,M]).
+    pub fn targets(&self, twohot: &TwoHot, im: &Imagined) -> (Tensor, Tensor, Tensor) {
+        let value = twohot.mean(&self.critic.head.forward(&im.feat));
+        let h = im.g.size()[0];
+        let cont = 1.0 - im.end.narrow(0, 1, h);
+        let ret = lambda_return(&im.g, &im.delta, &cont, &value, self.cfg.gamma, self.cfg.lambda);
+        let w = trajectory_weights(&im.end, self.cfg.gamma);
+        (ret, value, w)
+    }
+
+    /// One actor-critic update from the (detached) start states. Returns [`BEH_TERMS`] as 0-d tensors.
+    pub fn update(&mut self, wm: &WorldModel, start: &LatentState) -> Vec<Tensor> {
+        self.update_slow();
+        let (im, ret, value, w) = tch::no_grad(|| {
+            let im = imagine(wm, &self.actor, start, self.settings());
+            let (ret, value, w) = self.targets(&wm.twohot, &im);
+            (im, ret, value, w)
+        });
+        let h = ret.size()[0];
+        let feat = im.feat.narrow(0, 0, h);
+        let base = value.narrow(0, 0, h);
+        let w = w.narrow(0, 0, h);
+        let scale = if self.cfg.return_norm { self.norm.update(&ret) } else { Tensor::ones([], (Kind::Float, ret.device())) };
+        let adv = (&ret - &base) / &scale;
+        let (a_loss, ent) = actor_loss(&self.actor.log_probs(&feat), &im.action, &adv, &im.jump, &w, self.cfg.entropy);
+        let a_norm = self.actor_opt.step(&a_loss);
+        let slow_mode = tch::no_grad(|| wm.twohot.mean(&self.slow.head.forward(&feat)));
+        let c_loss = critic_loss(&wm.twohot, &self.critic.head.forward(&feat), &ret, &slow_mode, &w);
+        let c_norm = self.critic_opt.step(&c_loss);
+        vec![
+            a_loss.detach(),
+            c_loss.detach(),
+            ent.detach(),
+            ret.mean(Kind::Float),
+            base.mean(Kind::Float),
+            scale,
+            im.reward.mean(Kind::Float),
+            im.jump.mean(Kind::Float),
+            im.delta.mean(Kind::Float),
+            a_norm,
+            c_norm,
+        ]
+    }
+}

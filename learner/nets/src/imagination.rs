@@ -1,0 +1,101 @@
+//! Mixed long/short imagination, "series" pathway (paper §3.4, Algorithm 1; reference §5.5).
+
+use crate::behaviour::Actor;
+use crate::rssm::{action_vector, jump_token, LatentState};
+use crate::world_model::WorldModel;
+use tch::{Kind, Tensor};
+
+/// One imagined batch: L states, H = L − 1 transitions, M trajectories.
+#[derive(Debug)]
+pub struct Imagined {
+    /// feat of ŝ_0..ŝ_{L−1} [L, M, F]
+    pub feat: Tensor,
+    /// a_t sampled at ŝ_t [H, M] (unused, and masked, where the transition is a jump)
+    pub action: Tensor,
+    /// ĵ_t: 1 where ŝ_t → ŝ_{t+1} is a long-term transition [H, M]
+    pub jump: Tensor,
+    /// Δ̂_{t+1} [H, M] (1 for short steps)
+    pub delta: Tensor,
+    /// Ĝ_{t+1} [H, M] (r̂_{t+1} for short steps)
+    pub g: Tensor,
+    /// r̂ at ŝ_{t+1} [H, M]
+    pub reward: Tensor,
+    /// e(ŝ_t), the end (death) probability [L, M]
+    pub end: Tensor,
+}
+
+/// Settings of one imagination (from `BehaviourConfig`).
+#[derive(Clone, Copy, Debug)]
+pub struct ImagineSettings {
+    pub horizon: usize,
+    pub gamma: f64,
+    pub jump_prob: f64,
+    pub allow_jumps: bool,
+    pub intrinsic: bool,
+}
+
+/// Roll the world model forward from `start` (flat [M, ..], detached). Run under `no_grad`:
+/// the actor is trained by REINFORCE on the stored features, so no graph is needed here.
+///
+/// At each state, with p = jump-head mean and e = end mean: jump iff p·(1−e) > 0.5 and
+/// U(0,1) < jump_prob. A jump is img_step(ŝ, jump token) with Δ̂ = max(1, ⌊mean Δ head⌋) and
+/// Ĝ′ = mode of the G head, followed by one short step with an action sampled at the post-jump
+/// state (reference §5.5); the reward of that reached state is added as γ^{Δ̂−1}·r̂, since Ĝ′
+/// covers the steps in between. Jumping rows are computed on their subset only.
+pub fn imagine(wm: &WorldModel, actor: &Actor, start: &LatentState, s: ImagineSettings) -> Imagined {
+    let device = wm.device();
+    let m = start.batch();
+    let jumps_on = s.allow_jumps && wm.jump.is_some();
+    let mut state = start.clone();
+    let (mut feats, mut actions, mut jumps, mut deltas, mut gs) = (vec![state.feat()], vec![], vec![], vec![], vec![]);
+    for _ in 1..s.horizon {
+        let feat = feats.last().unwrap().shallow_clone();
+        let a = actor.sample(&feat);
+        let mut act13 = action_vector(&a);
+        let mut base = state.clone();
+        let mut jump = Tensor::zeros([m], (Kind::Float, device));
+        let mut delta = Tensor::ones([m], (Kind::Float, device));
+        let mut g = Tensor::zeros([m], (Kind::Float, device));
+        if jumps_on {
+            let p = wm.jump.as_ref().unwrap().forward_flag(&feat).sigmoid();
+            let e = wm.end.forward_flag(&feat).sigmoid();
+            let u = Tensor::rand([m], (Kind::Float, device));
+            let cond = (p * (-e + 1.0)).gt(0.5).logical_and(&u.lt(s.jump_prob));
+            let idx = cond.nonzero().squeeze_dim(1);
+            let k = idx.size()[0];
+            if k > 0 {
+                let before = state.index_select(&idx);
+                let after = wm.rssm.img_step(&before, &jump_token(k, device));
+                let feat_after = after.feat();
+                let (d, gg) = wm.interval(&before.feat(), &feat_after).expect("jump heads exist");
+                let a2 = actor.sample(&feat_after);
+                base = base.index_copy(&idx, &after);
+                act13 = act13.index_copy(0, &idx, &action_vector(&a2));
+                jump = cond.to_kind(Kind::Float);
+                delta = delta.index_copy(0, &idx, &d.clamp_min(1.0).trunc());
+                g = g.index_copy(0, &idx, &gg);
+            }
+        }
+        state = wm.rssm.img_step(&base, &act13);
+        feats.push(state.feat());
+        actions.push(a);
+        jumps.push(jump);
+        deltas.push(delta);
+        gs.push(g);
+    }
+    let feat = Tensor::stack(&feats, 0);
+    let h = feat.size()[0] - 1;
+    let next = feat.narrow(0, 1, h);
+    let mut reward = wm.twohot.mean(&wm.reward.forward(&next));
+    if s.intrinsic {
+        reward = reward + wm.twohot.mean(&wm.intrinsic.forward(&next));
+    }
+    let end = wm.end.forward_flag(&feat).sigmoid();
+    let jump = Tensor::stack(&jumps, 0);
+    let delta = Tensor::stack(&deltas, 0);
+    let g_jump = Tensor::stack(&gs, 0);
+    let g_short = &reward;
+    let g_long = &g_jump + (((&delta - 1.0) * s.gamma.ln()).exp() * &reward);
+    let g = g_long.where_self(&jump.to_kind(Kind::Bool), g_short);
+    Imagined { feat, action: Tensor::stack(&actions, 0), jump, delta, g, reward, end }
+}
