@@ -8,3 +8,4 @@ pub mod telemetry;
 pub mod shutdown;
 pub mod service;
 pub mod stats;
+pub mod metrics;

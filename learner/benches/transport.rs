@@ -29,7 +29,8 @@ fn main() {
     println!("| transport | senders | tuples/s | MB/s | learner CPU (% of one core) | learner CPU µs/tuple |");
     println!("|---|---|---|---|---|---|");
     let mut rows = Vec::new();
-    for n in [1usize, 2, 4] {
+    let senders: Vec<usize> = std::env::var("LSI_BENCH_SENDERS").ok().map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect()).unwrap_or(vec![1, 2, 4]);
+    for &n in &senders {
         for t in ["iceoryx2", "uds"] {
             let r = run(t, n, tuples);
             println!(
@@ -42,7 +43,7 @@ fn main() {
             rows.push((t, n, r));
         }
     }
-    for n in [1usize, 2, 4] {
+    for &n in &senders {
         let ice = &rows.iter().find(|(t, m, _)| *t == "iceoryx2" && *m == n).unwrap().2;
         let uds = &rows.iter().find(|(t, m, _)| *t == "uds" && *m == n).unwrap().2;
         println!(
@@ -73,10 +74,11 @@ fn cpu_seconds() -> f64 {
 }
 
 fn transport_cfg() -> TransportConfig {
+    let env = |k: &str, d: usize| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
     TransportConfig {
         prefix: String::new(),
-        subscriber_buffer: 256,
-        verify_checksums: true,
+        subscriber_buffer: env("LSI_BENCH_BUFFER", 256),
+        verify_checksums: env("LSI_BENCH_VERIFY", 1) == 1,
         shm_dir: "/dev/shm".into(),
         max_weights_mib: 1,
     }
@@ -85,8 +87,16 @@ fn transport_cfg() -> TransportConfig {
 fn spawn_senders(transport: &str, n: usize, per: usize, prefix: &str) -> Vec<Child> {
     (0..n)
         .map(|id| {
-            Command::new(std::env::current_exe().unwrap())
-                .env("LSI_BENCH_ROLE", "sender")
+            // LSI_BENCH_PERF=1 profiles each sender with `perf record` (for finding where it spends).
+            let exe = std::env::current_exe().unwrap();
+            let mut c = if std::env::var("LSI_BENCH_PERF").is_ok() {
+                let mut c = Command::new("perf");
+                c.args(["record", "-q", "-F", "5000", "-o", &format!("/tmp/perf.sender.{transport}.{id}")]).arg(&exe);
+                c
+            } else {
+                Command::new(&exe)
+            };
+            c.env("LSI_BENCH_ROLE", "sender")
                 .args(["--transport", transport, "--id", &id.to_string(), "--count", &per.to_string(), "--prefix", prefix, "--n", &n.to_string()])
                 .spawn()
                 .expect("spawn sender")
@@ -95,17 +105,22 @@ fn spawn_senders(transport: &str, n: usize, per: usize, prefix: &str) -> Vec<Chi
 }
 
 fn run(transport: &str, n: usize, total: usize) -> Result {
-    let per = total / n;
+    // The replay is filled first, so the timed part is a long-running learner's steady state
+    // (slots recycled) rather than first-touch page faults.
+    let warmup = REPLAY_CAPACITY;
+    let per = (total + warmup) / n;
     let prefix = format!("bench-{}-{transport}-{n}", std::process::id());
     let mut replay = Replay::new(REPLAY_CAPACITY);
     let expected = per * n;
     let mut got = 0usize;
     let mut first: Option<(Instant, f64)> = None;
+    let mut timed_from = 0;
     let mut children;
     match transport {
         "iceoryx2" => {
             let services = Services::new("bench-learner", &prefix, n, &transport_cfg()).unwrap();
             let mut rx = services.tuple_receiver().unwrap();
+            let mut spins = 0;
             children = spawn_senders(transport, n, per, &prefix);
             while got < expected {
                 let k = rx
@@ -117,13 +132,13 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
                         }
                     })
                     .unwrap();
-                if k > 0 && first.is_none() {
-                    first = Some((Instant::now(), cpu_seconds()));
-                }
                 got += k;
-                if k == 0 {
-                    std::hint::spin_loop();
+                if got >= warmup && first.is_none() {
+                    first = Some((Instant::now(), cpu_seconds()));
+                    timed_from = got;
                 }
+                // The learner's own idle strategy, so CPU time is what the learner really spends.
+                common::service::idle(&mut spins, k);
             }
         }
         _ => {
@@ -141,8 +156,9 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
                         continue;
                     }
                     got += c.read_ready(&mut replay);
-                    if first.is_none() && got > 0 {
+                    if first.is_none() && got >= warmup {
                         first = Some((Instant::now(), cpu_seconds()));
+                        timed_from = got;
                     }
                 }
             }
@@ -156,7 +172,8 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
         c.wait().unwrap();
     }
     assert_eq!(got, expected);
-    Result { count: got, wall, cpu, rate: got as f64 / wall }
+    let count = got - timed_from;
+    Result { count, wall, cpu, rate: count as f64 / wall }
 }
 
 /// One socket connection. Messages are read one at a time into an 8-aligned buffer, decoded in
@@ -225,12 +242,13 @@ fn sender(args: &[String]) {
     if s("--transport") == "iceoryx2" {
         let services = Services::new(&format!("bench-actor-{id}"), &s("--prefix"), n, &transport_cfg()).unwrap();
         let mut tx = services.tuple_sender(id, 1, Shutdown::manual()).unwrap();
+        let t0 = Instant::now();
         for i in 0..count {
-            tx.send_with(|b: &mut ShortTuple| {
-                *b = t;
-                next(b, i);
-            })
-            .unwrap();
+            next(&mut t, i);
+            tx.send(&t).unwrap();
+        }
+        if std::env::var("LSI_BENCH_DEBUG").is_ok() {
+            eprintln!("sender {id}: {:.1} µs/tuple, {} retries", t0.elapsed().as_secs_f64() * 1e6 / count as f64, tx.stats.retries);
         }
     } else {
         let mut sock = UnixStream::connect(s("--prefix")).unwrap();

@@ -6,7 +6,7 @@ use crate::replay::Replay;
 use crate::writer::EpisodeWriter;
 use anyhow::{Context, Result};
 use common::episode_file::{list_episodes, read_episode};
-use common::service::Services;
+use common::service::{idle, Services};
 use common::shutdown::Shutdown;
 use common::stats::write_json;
 use std::path::Path;
@@ -50,15 +50,7 @@ pub fn serve(cli: Cli) -> Result<()> {
                 }
             }
         }
-        if n == 0 {
-            // Spin briefly for latency, then sleep so an idle learner costs no CPU.
-            idle_spins += 1;
-            if idle_spins > 64 {
-                std::thread::sleep(Duration::from_micros(200));
-            }
-        } else {
-            idle_spins = 0;
-        }
+        idle(&mut idle_spins, n);
         if last_stats.elapsed() >= STATS_PERIOD {
             services.maybe_cleanup();
             fill_stats(&mut ingest, &replay, last_stats.elapsed(), &mut last_total);

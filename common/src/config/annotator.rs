@@ -30,8 +30,9 @@ pub struct AnnotatorConfig {
     pub grid: usize,
     /// Zoom frames per position, full frame → box (paper: 16).
     pub zoom_frames: usize,
-    /// Zoom frames i ≥ this write the window's score into their box. Reference: i² > 150, i.e. 13
-    /// (boxes of frames 13, 14, 15); the paper's "region of the sliding window" alone is 15.
+    /// Zoom frames i ≥ this write the window's score into their box. Default: the paper, which
+    /// averages "the overlapping windows" (the last frame's box is the window), i.e. 15. The
+    /// reference writes i² > 150, i.e. 13 (boxes of frames 13, 14, 15).
     pub write_from_frame: usize,
     /// Added to the cover count when averaging: 0 = the paper's plain average; reference 0.1.
     pub fuse_guard: f64,
@@ -43,9 +44,11 @@ pub struct AnnotatorConfig {
     pub sigmoid_center: f64,
     /// Semantic scorer: mean target fill over zoom frames i ≥ this ("the later frames")...
     pub semantic_from_frame: usize,
-    /// ...mapped to a MineCLIP-like logit base + scale·fill, so the reference's sigmoid applies.
+    /// ...mapped to a MineCLIP-like logit base + scale·fill^power, so the reference's sigmoid applies
+    /// (power < 1 keeps thin targets visible without saturating large ones).
     pub semantic_logit_base: f64,
     pub semantic_logit_scale: f64,
+    pub semantic_fill_power: f64,
 
     /// Side of the U-Net's square input (paper preset 224, cpu 64).
     pub unet_input: usize,
@@ -93,14 +96,15 @@ impl Default for AnnotatorConfig {
             window_frac: 0.15,
             grid: 9,
             zoom_frames: 16,
-            write_from_frame: 13,
+            write_from_frame: 15,
             fuse_guard: 0.0,
             blur_scale: 1.0,
             sigmoid_gain: 1.2,
             sigmoid_center: 21.8,
-            semantic_from_frame: 8,
+            semantic_from_frame: 12,
             semantic_logit_base: 18.0,
-            semantic_logit_scale: 16.0,
+            semantic_logit_scale: 10.0,
+            semantic_fill_power: 0.5,
             unet_input: 64,
             unet_patch: 4,
             unet_embed: 32,
@@ -148,6 +152,9 @@ impl AnnotatorConfig {
         }
         if !(self.fuse_guard >= 0.0 && self.fuse_guard.is_finite()) {
             return bad("fuse_guard", self.fuse_guard.to_string(), "finite and ≥ 0");
+        }
+        if !(self.semantic_fill_power > 0.0 && self.semantic_fill_power <= 4.0) {
+            return bad("semantic_fill_power", self.semantic_fill_power.to_string(), "in (0, 4]");
         }
         if !(self.blur_scale >= 0.0 && self.blur_scale <= 10.0) {
             return bad("blur_scale", self.blur_scale.to_string(), "in [0, 10]");

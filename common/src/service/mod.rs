@@ -16,7 +16,7 @@ mod weights;
 
 pub use affordance::{AffordanceRequest, AffordanceResponse, MAX_FRAME_BYTES, MAX_MAP_BYTES};
 pub use shm::{check_shm, shm_required_bytes};
-pub use tuples::{SendStats, TupleReceiver, TupleSender};
+pub use tuples::{idle, SendStats, TupleReceiver, TupleSender};
 pub use weights::{WeightsHeader, WeightsPublisher, WeightsSubscriber};
 
 use crate::config::TransportConfig;
@@ -45,8 +45,12 @@ impl Services {
     pub fn new(process: &str, prefix: &str, actors: usize, cfg: &TransportConfig) -> Result<Self> {
         check_shm(&cfg.shm_dir, shm_required_bytes(actors, cfg))?;
         let name = NodeName::new(process).map_err(|e| anyhow::anyhow!("bad node name {process:?}: {e:?}"))?;
+        // An explicit config: iceoryx2 would otherwise search the working directory for a file
+        // (and warn when there is none); every limit that matters is set per service below.
+        let ice_cfg = iceoryx2::config::Config::default();
         let node = NodeBuilder::new()
             .name(&name)
+            .config(&ice_cfg)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(|e| anyhow::anyhow!("cannot create the iceoryx2 node {process:?}: {e:?}"))?;

@@ -88,6 +88,19 @@ impl TupleSender {
     /// Build a body in place in shared memory and deliver it; `fill` gets a zeroed body and may be
     /// called again if the first attempt reached nobody. Returns once the learner has it queued.
     pub fn send_with<B: Body>(&mut self, mut fill: impl FnMut(&mut B)) -> Result<()> {
+        self.deliver::<B>(|bytes| {
+            bytes.fill(0);
+            fill(bytemuck::from_bytes_mut(bytes));
+        })
+    }
+
+    /// Send a body that already exists: one copy into shared memory, no zeroing first.
+    pub fn send<B: Body>(&mut self, body: &B) -> Result<()> {
+        self.deliver::<B>(|bytes| bytes.copy_from_slice(bytemuck::bytes_of(body)))
+    }
+
+    /// Loan, let `write` initialise every byte of the body, checksum, send; retry until delivered.
+    fn deliver<B: Body>(&mut self, mut write: impl FnMut(&mut [u8])) -> Result<()> {
         let len = std::mem::size_of::<B>();
         let words = len / 8;
         let started = Instant::now();
@@ -98,15 +111,11 @@ impl TupleSender {
             }
             let mut sample = self.publisher.loan_slice_uninit(words).ice("cannot loan a tuple sample")?;
             let payload: &mut [MaybeUninit<u64>] = sample.payload_mut();
-            for w in payload.iter_mut() {
-                w.write(0);
-            }
-            // SAFETY: every word was just initialised; u64 → bytes → B is a Pod cast of equal length.
-            let words_init: &mut [u64] = unsafe { &mut *(payload as *mut [MaybeUninit<u64>] as *mut [u64]) };
-            let bytes: &mut [u8] = bytemuck::cast_slice_mut(words_init);
-            let body: &mut B = bytemuck::from_bytes_mut(&mut bytes[..len]);
-            fill(body);
-            let crc = checksum(bytemuck::bytes_of(body));
+            // SAFETY: `write` initialises every byte (both callers do), before anything reads them;
+            // u64 has no invalid bit patterns.
+            let bytes: &mut [u8] = unsafe { std::slice::from_raw_parts_mut(payload.as_mut_ptr() as *mut u8, len) };
+            write(bytes);
+            let crc = checksum(bytes);
             *sample.user_header_mut() = TupleHeader {
                 kind: B::KIND as u32,
                 actor: self.actor,
@@ -140,11 +149,6 @@ impl TupleSender {
         }
     }
 
-    /// Send a body that already exists (one copy into shared memory).
-    pub fn send<B: Body>(&mut self, body: &B) -> Result<()> {
-        self.send_with(|b: &mut B| *b = *body)
-    }
-
     pub fn seq(&self) -> u64 {
         self.seq
     }
@@ -168,5 +172,20 @@ impl TupleReceiver {
             n += 1;
         }
         Ok(n)
+    }
+}
+
+/// What a receive loop does when it found nothing: spin a little for latency, then sleep so an
+/// idle receiver costs no CPU. At 200 µs the actors' queues (hundreds of tuples each) never fill.
+pub fn idle(spins: &mut u32, got: usize) {
+    if got > 0 {
+        *spins = 0;
+        return;
+    }
+    *spins += 1;
+    if *spins > 64 {
+        std::thread::sleep(Duration::from_micros(200));
+    } else {
+        std::hint::spin_loop();
     }
 }
