@@ -45,6 +45,9 @@ pub struct LearnerStats {
     pub replay_episodes: u64,
     pub episodes_written: u64,
     pub updates: u64,
+    /// Short tuples received in all (env steps), including those of a resumed run.
+    pub env_steps: u64,
+    pub weights_version: u64,
     pub tuples_per_sec: f64,
     /// Order-independent digest of the replay's content (equal after a reload from MCAP).
     pub replay_digest: u64,

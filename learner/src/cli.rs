@@ -14,6 +14,10 @@ pub struct Cli {
     /// Reload the replay from the run's MCAP episodes before serving.
     #[arg(long)]
     pub reload: bool,
+    /// Continue a stopped or killed run: agent and counters from its last checkpoint, replay from
+    /// its MCAP episodes.
+    #[arg(long)]
+    pub resume: bool,
     #[command(flatten)]
     pub config: ConfigArgs,
     #[command(flatten)]

@@ -1,7 +1,7 @@
 //! From received messages into the replay: sequence checks per actor incarnation (exactly once),
 //! then one copy of each body into the replay's storage.
 
-use crate::replay::Replay;
+use crate::replay::{Replay, ReplayError};
 use common::stats::{LearnerStats, ReceivedFrom};
 use common::tuple::{DecodeError, Received, TupleHeader};
 
@@ -9,6 +9,8 @@ use common::tuple::{DecodeError, Received, TupleHeader};
 pub struct Ingest {
     pub stats: LearnerStats,
     warned_bad: u64,
+    /// Episodes begun mid-way (after a learner restart).
+    pub fragments: u64,
 }
 
 impl Ingest {
@@ -36,7 +38,14 @@ impl Ingest {
             }
             Ok(Received::Short(t)) => {
                 from.short += 1;
-                replay.insert_short(t)
+                match replay.insert_short(t) {
+                    // A learner restarted mid-episode: keep the rest of that episode as a fragment.
+                    Err(ReplayError::UnknownEpisode(_)) if !t.is_first() => {
+                        self.fragments += 1;
+                        replay.insert_short_fragment(t)
+                    }
+                    r => r,
+                }
             }
             Ok(Received::Long(t)) => {
                 from.long += 1;

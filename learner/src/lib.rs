@@ -1,10 +1,12 @@
 //! The LS-Imagine learner process: keeps the replay, trains the world model and the actor-critic,
 //! broadcasts policy weights.
 
+mod checkpoint;
 mod cli;
 mod ingest;
 mod run;
 mod status;
+mod train;
 mod writer;
 pub mod replay;
 

@@ -1,8 +1,11 @@
-//! The learner's service loop.
+//! The learner's service loop: tuples in (into the replay), weights out; training runs on a thread
+//! of its own (train.rs) so an update never stalls the receive path.
 
+use crate::checkpoint;
 use crate::cli::Cli;
 use crate::ingest::Ingest;
 use crate::replay::Replay;
+use crate::train::{admitted_env_steps, Shared, Trainer};
 use crate::writer::EpisodeWriter;
 use anyhow::{Context, Result};
 use common::episode_file::{list_episodes, read_episode};
@@ -10,6 +13,8 @@ use common::service::{idle, Services};
 use common::shutdown::Shutdown;
 use common::stats::write_json;
 use std::path::Path;
+use std::sync::atomic::Ordering;
+use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const LOG_PERIOD: Duration = Duration::from_secs(5);
@@ -23,74 +28,135 @@ pub fn serve(cli: Cli) -> Result<()> {
     let shutdown = Shutdown::install()?;
     let stats_file = cli.stats_file.clone().unwrap_or_else(|| cfg.run.dir.join("stats").join("learner.json"));
     let episodes_dir = cfg.run.dir.join("episodes");
+    let checkpoint_dir = cfg.run.dir.join("checkpoint");
     std::fs::create_dir_all(&cfg.run.dir).with_context(|| format!("cannot create run dir {}", cfg.run.dir.display()))?;
     std::fs::write(cfg.run.dir.join("config.toml"), cfg.to_toml())?;
 
-    let mut replay = Replay::new(cfg.replay.capacity_steps);
-    if cli.reload {
+    let shared = Arc::new(Shared { replay: Mutex::new(Replay::new(cfg.replay.capacity_steps)), counters: Default::default() });
+    if cli.reload || cli.resume {
+        let mut replay = shared.replay.lock().expect("replay lock");
         let n = reload(&mut replay, &episodes_dir)?;
         tracing::info!(episodes = n, steps = replay.num_steps(), "replay reloaded from MCAP");
+        drop(replay);
+    }
+    if cli.resume && checkpoint::exists(&checkpoint_dir) {
+        let state = checkpoint::load_state(&checkpoint_dir)?;
+        shared.counters.env_steps.store(state.env_steps, Ordering::Relaxed);
+        tracing::info!(updates = state.updates, env_steps = state.env_steps, "resuming");
     }
     let mut services = Services::new("learner", &cfg.service_prefix(), cfg.actor.count, &cfg.transport)?;
     let mut rx = services.tuple_receiver()?;
-    let _weights = services.weights_publisher()?;
+    let mut weights = services.weights_publisher()?;
     let writer = if cfg.learner.save_episodes { Some(EpisodeWriter::start(episodes_dir.clone())?) } else { None };
     let mut ingest = Ingest::default();
+
+    let (weights_tx, weights_rx) = mpsc::channel();
+    let trainer = {
+        let t = Trainer {
+            cfg: cfg.clone(),
+            shared: shared.clone(),
+            weights_tx,
+            shutdown: shutdown.clone(),
+            checkpoint_dir: checkpoint_dir.clone(),
+            resume: cli.resume,
+        };
+        let stop = shutdown.clone();
+        std::thread::Builder::new().name("trainer".into()).spawn(move || {
+            let r = t.run();
+            if r.is_err() {
+                // A trainer that died must take the process down with it, not leave actors waiting.
+                stop.request();
+            }
+            r
+        })?
+    };
     tracing::info!(prefix = services.prefix(), actors = cfg.actor.count, torch_threads = cfg.learner.torch_threads, "learner serving");
 
     let (mut last_log, mut last_stats) = (Instant::now(), Instant::now());
     let mut last_total = 0;
     let mut idle_spins = 0u32;
+    let mut was_waiting = false;
     while !shutdown.requested() {
-        let n = rx.drain(DRAIN_BATCH, |h, m| ingest.handle(h, m, &mut replay))?;
-        if let Some(w) = &writer {
-            for id in replay.take_finished() {
-                if let Some(ep) = replay.export_episode(id) {
-                    w.submit(ep)?;
+        // The rate limiter: past what the train ratio admits, leave tuples queued so actors wait.
+        let updates = shared.counters.updates.load(Ordering::Relaxed);
+        let admitted = admitted_env_steps(&cfg, updates);
+        let env_steps = shared.counters.env_steps.load(Ordering::Relaxed);
+        let n = if env_steps < admitted {
+            let mut replay = shared.replay.lock().expect("replay lock");
+            let before = ingest.stats.from.values().map(|f| f.short).sum::<u64>();
+            let n = rx.drain(DRAIN_BATCH, |h, m| ingest.handle(h, m, &mut replay))?;
+            let after = ingest.stats.from.values().map(|f| f.short).sum::<u64>();
+            shared.counters.env_steps.fetch_add(after - before, Ordering::Relaxed);
+            if let Some(w) = &writer {
+                for id in replay.take_finished() {
+                    if let Some(ep) = replay.export_episode(id) {
+                        w.submit(ep)?;
+                    }
                 }
             }
+            was_waiting = false;
+            n
+        } else {
+            if !was_waiting {
+                tracing::debug!(env_steps, updates, "actors ahead of the train ratio: waiting for updates");
+                was_waiting = true;
+            }
+            0
+        };
+        while let Ok((version, blob)) = weights_rx.try_recv() {
+            let v = weights.publish(&blob)?;
+            ingest.stats.weights_version = v;
+            tracing::debug!(version = v, updates = version, bytes = blob.len(), "policy weights broadcast");
         }
         idle(&mut idle_spins, n);
         if last_stats.elapsed() >= STATS_PERIOD {
             services.maybe_cleanup();
-            fill_stats(&mut ingest, &replay, last_stats.elapsed(), &mut last_total);
+            weights.update_connections();
+            let replay = shared.replay.lock().expect("replay lock");
+            fill_stats(&mut ingest, &replay, &shared, last_stats.elapsed(), &mut last_total);
+            drop(replay);
             write_json(&stats_file, &ingest.stats)?;
             last_stats = Instant::now();
         }
         if last_log.elapsed() >= LOG_PERIOD {
             tracing::info!(
                 per_actor = ingest.per_actor_summary(),
-                replay_steps = replay.num_steps(),
-                episodes = replay.num_episodes(),
+                env_steps = shared.counters.env_steps.load(Ordering::Relaxed),
+                updates = shared.counters.updates.load(Ordering::Relaxed),
+                replay_steps = ingest.stats.replay_steps,
                 tuples_per_s = format!("{:.0}", ingest.stats.tuples_per_sec),
                 "tuples received"
             );
             last_log = Instant::now();
         }
     }
+    let trained = trainer.join().map_err(|_| anyhow::anyhow!("the trainer thread panicked"))?;
     // Flush: what is queued, then every episode still in progress, so nothing received is lost.
+    let mut replay = shared.replay.lock().expect("replay lock");
     while rx.drain(DRAIN_BATCH, |h, m| ingest.handle(h, m, &mut replay))? > 0 {}
     if let Some(w) = writer {
-        for id in replay.take_finished().into_iter().chain(replay.in_progress()) {
+        for id in replay.take_finished().into_iter().chain(replay.in_progress().collect::<Vec<_>>()) {
             if let Some(ep) = replay.export_episode(id) {
                 w.submit(ep)?;
             }
         }
         ingest.stats.episodes_written = w.finish()?;
     }
-    fill_stats(&mut ingest, &replay, last_stats.elapsed(), &mut last_total);
+    fill_stats(&mut ingest, &replay, &shared, last_stats.elapsed(), &mut last_total);
     ingest.stats.replay_digest = replay.digest();
     write_json(&stats_file, &ingest.stats)?;
     tracing::info!(per_actor = ingest.per_actor_summary(), replay_steps = replay.num_steps(), "learner stopped");
-    Ok(())
+    trained.context("training failed")
 }
 
-fn fill_stats(ingest: &mut Ingest, replay: &Replay, dt: Duration, last_total: &mut u64) {
+fn fill_stats(ingest: &mut Ingest, replay: &Replay, shared: &Shared, dt: Duration, last_total: &mut u64) {
     let total = ingest.total();
     ingest.stats.tuples_per_sec = (total - *last_total) as f64 / dt.as_secs_f64().max(1e-9);
     *last_total = total;
     ingest.stats.replay_steps = replay.num_steps() as u64;
     ingest.stats.replay_episodes = replay.num_episodes() as u64;
+    ingest.stats.env_steps = shared.counters.env_steps.load(Ordering::Relaxed);
+    ingest.stats.updates = shared.counters.updates.load(Ordering::Relaxed);
 }
 
 fn reload(replay: &mut Replay, dir: &Path) -> Result<usize> {
@@ -109,9 +175,6 @@ fn reload(replay: &mut Replay, dir: &Path) -> Result<usize> {
 pub fn digest(dir: &Path) -> Result<()> {
     let mut replay = Replay::new(usize::MAX / 2);
     let n = reload(&mut replay, dir)?;
-    println!(
-        "{}",
-        serde_json::json!({ "episodes": n, "steps": replay.num_steps(), "digest": replay.digest() })
-    );
+    println!("{}", serde_json::json!({ "episodes": n, "steps": replay.num_steps(), "digest": replay.digest() }));
     Ok(())
 }

@@ -4,6 +4,13 @@ use common::stats::{read_json, ActorStats, LearnerStats};
 use std::time::Duration;
 use tests::{bin, wait_for, Run};
 
+/// These tests are about transport, not training: the train-ratio limiter must not hold actors.
+fn transport_run(test: &str, actors: usize) -> Run {
+    let mut run = Run::new(test, actors);
+    run.extra.push("learner.max_ahead_steps=1000000000".into());
+    run
+}
+
 const T: Duration = Duration::from_secs(120);
 
 fn actor_stats(run: &Run, id: usize) -> ActorStats {
@@ -17,7 +24,7 @@ fn learner_stats(run: &Run) -> Option<LearnerStats> {
 /// N actors run a fixed number of steps; every tuple they sent reaches the learner exactly once,
 /// intact, and the replay reloaded from the MCAP episodes equals what the learner held in memory.
 fn exactly_once(n: usize, test: &str) {
-    let mut run = Run::new(test, n);
+    let mut run = transport_run(test, n);
     run.spawn_learner().unwrap();
     for id in 0..n {
         run.spawn_actor(id, &["--max-steps", "300", "--fake-long-every", "10"]).unwrap();
@@ -73,7 +80,7 @@ fn exactly_once_four_actors() {
 /// restarted actor with the same id reconnects.
 #[test]
 fn killed_actor_does_not_stop_the_others_and_reconnects() {
-    let mut run = Run::new("kill9", 3);
+    let mut run = transport_run("kill9", 3);
     run.spawn_learner().unwrap();
     for id in 0..3 {
         run.spawn_actor(id, &[]).unwrap();

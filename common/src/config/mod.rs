@@ -114,6 +114,16 @@ pub struct LearnerConfig {
     pub torch_threads: usize,
     /// Write each finished episode as MCAP under run.dir/episodes.
     pub save_episodes: bool,
+    /// Updates made at once when prefill ends (reference: 100).
+    pub pretrain_updates: u64,
+    /// Broadcast the policy weights every this many updates.
+    pub weights_every: u64,
+    /// Save a checkpoint every this many updates (and at shutdown).
+    pub checkpoint_every: u64,
+    /// Env steps the actors may run ahead of what the train ratio allows before they wait.
+    pub max_ahead_steps: u64,
+    /// Stop the run after this many updates (0 = no limit).
+    pub max_updates: u64,
 }
 
 /// Sizes and losses of the long short-term world model (paper §3.3, reference §2).
@@ -204,6 +214,11 @@ impl Default for Config {
                 device: "cpu".into(),
                 torch_threads: 1,
                 save_episodes: true,
+                pretrain_updates: 100,
+                weights_every: 10,
+                checkpoint_every: 100,
+                max_ahead_steps: 2048,
+                max_updates: 0,
             },
             model: ModelConfig {
                 deter: 512,

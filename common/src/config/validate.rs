@@ -54,6 +54,8 @@ impl Config {
             return Err(bad("learner.device", format!("{:?}", l.device), "one of cpu, cuda"));
         }
         range("learner.torch_threads", l.torch_threads, 1, 256)?;
+        range("learner.weights_every", l.weights_every, 1, u64::MAX)?;
+        range("learner.checkpoint_every", l.checkpoint_every, 1, u64::MAX)?;
         let m = &self.model;
         range("model.deter", m.deter, 8, 16384)?;
         range("model.hidden", m.hidden, 8, 16384)?;

@@ -287,11 +287,9 @@ mod tests {
 
     #[test]
     fn metrics_masked_crc_matches_tensorflow() {
-        // crc32c("123456789") = 0xe3069283 is the standard check value; the masked value is
-        // what TensorFlow's crc32c::Mask gives for it.
+        // Reference values: 0xe3069283 is CRC-32C's standard check value, 0xc78ab0e5 what
+        // tensorboard's own masked_crc32c (tensorflow_stub) gives for the same input.
         assert_eq!(crc32c::crc32c(b"123456789"), 0xe306_9283);
-        let crc = 0xe306_9283u32;
-        let expected = ((crc >> 15) | (crc << 17)).wrapping_add(0xa282_ead8);
-        assert_eq!(tfevents::masked_crc32c(b"123456789"), expected);
+        assert_eq!(tfevents::masked_crc32c(b"123456789"), 0xc78a_b0e5);
     }
 }

@@ -51,6 +51,37 @@ pub struct Metrics {
 }
 
 impl Metrics {
+    /// Every value with its name, for the metrics log.
+    pub fn named(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("model_loss", self.model_loss),
+            ("image_loss", self.image_loss),
+            ("map_loss", self.map_loss),
+            ("reward_loss", self.reward_loss),
+            ("intrinsic_loss", self.intrinsic_loss),
+            ("end_loss", self.end_loss),
+            ("jump_loss", self.jump_loss),
+            ("kl_dyn", self.kl_dyn),
+            ("kl_rep", self.kl_rep),
+            ("long_loss", self.long_loss),
+            ("delta_loss", self.delta_loss),
+            ("g_loss", self.g_loss),
+            ("delta_abs_err", self.delta_abs_err),
+            ("model_grad_norm", self.model_grad_norm),
+            ("actor_loss", self.actor_loss),
+            ("critic_loss", self.critic_loss),
+            ("actor_entropy", self.actor_entropy),
+            ("return_mean", self.return_mean),
+            ("value_mean", self.value_mean),
+            ("return_scale", self.return_scale),
+            ("imag_reward_mean", self.imag_reward_mean),
+            ("jump_rate", self.jump_rate),
+            ("imag_delta_mean", self.imag_delta_mean),
+            ("actor_grad_norm", self.actor_grad_norm),
+            ("critic_grad_norm", self.critic_grad_norm),
+            ("n_long", self.n_long),
+        ]
+    }
     fn from_values(v: &[f64]) -> Self {
         let f = |i: usize| v[i];
         let w = WM_TERMS.len();

@@ -111,15 +111,20 @@ impl Replay {
             }
             self.make_room(1);
         }
-        let slot = self.short.put(t);
-        let ep = self.episode_mut(t.key)?;
-        ep.slots.push(slot);
-        ep.long.push(NONE);
-        if t.is_last() {
-            ep.finished = true;
-            self.finished.push(id);
+        self.push_step(id, t)
+    }
+
+    /// Stores a step of an episode this replay never saw begin (the learner was restarted while
+    /// the actor went on): it starts a fragment at this step, so no received step is dropped. The
+    /// sampler marks the fragment's first step `is_first`, as at any seam.
+    pub fn insert_short_fragment(&mut self, t: &ShortTuple) -> Result<(), ReplayError> {
+        let id = EpisodeId::of(t.key);
+        if self.by_id.contains_key(&id) {
+            return self.insert_short(t);
         }
-        Ok(())
+        self.make_room(1);
+        self.open(id, t.key.step);
+        self.push_step(id, t)
     }
 
     /// Attaches D′ to the stored step `key.step` and marks that step IS_ZOOMED.
@@ -239,6 +244,19 @@ impl Replay {
             sum = sum.wrapping_add(h.finish());
         }
         sum
+    }
+
+    /// Copy `t` into storage as the next step of its (open) episode.
+    fn push_step(&mut self, id: EpisodeId, t: &ShortTuple) -> Result<(), ReplayError> {
+        let slot = self.short.put(t);
+        let ep = self.episode_mut(t.key)?;
+        ep.slots.push(slot);
+        ep.long.push(NONE);
+        if t.is_last() {
+            ep.finished = true;
+            self.finished.push(id);
+        }
+        Ok(())
     }
 
     fn open(&mut self, id: EpisodeId, first_step: u32) {
