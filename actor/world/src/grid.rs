@@ -6,6 +6,9 @@ use crate::blocks::{self, Block};
 /// Side of the cubic bricks of the occupancy grid.
 pub const BRICK: i32 = 4;
 pub const BRICK_SHIFT: i32 = 2;
+/// Side of the coarse columns (16×16 blocks) whose top height lets sky rays skip far.
+pub const COARSE: i32 = 16;
+pub const COARSE_SHIFT: i32 = 4;
 
 #[derive(Clone)]
 pub struct World {
@@ -23,6 +26,9 @@ pub struct World {
     pub sea_level: i32,
     /// Highest non-air y per 4×4 column of bricks, index `bx*bsz + bz` (never lowered either).
     col_top: Vec<i32>,
+    /// Highest non-air y per 16×16 column, index `cx*csz + cz` (never lowered either).
+    coarse_top: Vec<i32>,
+    csz: usize,
     /// No block above this height (never lowered when blocks are removed; rays only need a bound).
     max_top: i32,
 }
@@ -32,6 +38,7 @@ impl World {
         let bsx = sx.div_ceil(BRICK as usize);
         let bsz = sz.div_ceil(BRICK as usize);
         let bh = h.div_ceil(BRICK as usize);
+        let (csx, csz) = (sx.div_ceil(COARSE as usize), sz.div_ceil(COARSE as usize));
         World {
             sx,
             sz,
@@ -44,6 +51,8 @@ impl World {
             sea_level,
             max_top: -1,
             col_top: vec![-1; bsx * bsz],
+            coarse_top: vec![-1; csx * csz],
+            csz,
         }
     }
 
@@ -80,15 +89,16 @@ impl World {
         self.blocks[self.index(x, y, z)]
     }
 
-    #[inline]
-    pub(crate) fn get_unchecked_idx(&self, i: usize) -> Block {
-        self.blocks[i]
-    }
-
     /// Highest block of the 4×4 brick column holding (x, z); cells must be in bounds.
     #[inline]
     pub(crate) fn column_top(&self, x: i32, z: i32) -> i32 {
         self.col_top[(x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize]
+    }
+
+    /// Highest block of the 16×16 column holding (x, z); cells must be in bounds.
+    #[inline]
+    pub(crate) fn coarse_top(&self, x: i32, z: i32) -> i32 {
+        self.coarse_top[(x >> COARSE_SHIFT) as usize * self.csz + (z >> COARSE_SHIFT) as usize]
     }
 
     #[inline]
@@ -115,6 +125,8 @@ impl World {
             self.max_top = self.max_top.max(y);
             let ci = (x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize;
             self.col_top[ci] = self.col_top[ci].max(y);
+            let ki = (x >> COARSE_SHIFT) as usize * self.csz + (z >> COARSE_SHIFT) as usize;
+            self.coarse_top[ki] = self.coarse_top[ki].max(y);
         }
         let bi = self.brick_index(x, y, z);
         if old == blocks::AIR {
@@ -134,6 +146,7 @@ impl World {
     pub(crate) fn rebuild_bricks(&mut self) {
         self.bricks.iter_mut().for_each(|c| *c = 0);
         self.col_top.iter_mut().for_each(|c| *c = -1);
+        self.coarse_top.iter_mut().for_each(|c| *c = -1);
         self.max_top = -1;
         for x in 0..self.sx as i32 {
             for z in 0..self.sz as i32 {
@@ -145,6 +158,8 @@ impl World {
                         self.max_top = self.max_top.max(y);
                         let ci = (x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize;
                         self.col_top[ci] = self.col_top[ci].max(y);
+                        let ki = (x >> COARSE_SHIFT) as usize * self.csz + (z >> COARSE_SHIFT) as usize;
+                        self.coarse_top[ki] = self.coarse_top[ki].max(y);
                     }
                 }
             }

@@ -5,7 +5,7 @@
 
 use crate::blocks::{self, Block};
 use crate::entities::Sheep;
-use crate::grid::{World, BRICK, BRICK_SHIFT};
+use crate::grid::{World, BRICK, COARSE};
 use crate::semantic;
 use crate::texture::{self, Textures, FACE_BOTTOM, FACE_SIDE, FACE_TOP, LEVELS};
 
@@ -74,16 +74,20 @@ pub struct Hit {
 /// `through_water` (the eye is under water). Returns None when the ray leaves the world or
 /// passes `max_t`.
 ///
-/// Empty space is skipped in boxes: above the highest block of a 4×4 column of bricks the whole
+/// Empty space is skipped in boxes: above the highest block of a 16×16 or 4×4 column the whole
 /// column is empty (this is what makes sky and horizon rays cheap), and an empty 4×4×4 brick is
-/// crossed in one jump. Cells are stepped one by one only near surfaces.
+/// crossed in one jump. Cells are stepped one by one only in occupied bricks.
 pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water: bool) -> Option<Hit> {
     let (sx, sz, sh) = (world.sx as i32, world.sz as i32, world.h as i32);
+    let size = [sx, sh, sz];
     let mut c = [floor_i(o[0]), floor_i(o[1]), floor_i(o[2])];
     let top = world.max_top();
     let step = [sign(d[0]), sign(d[1]), sign(d[2])];
     let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
     let tdelta = [inv[0].abs(), inv[1].abs(), inv[2].abs()];
+    let see_through = if through_water { blocks::WATER } else { blocks::AIR };
+    let stride = [step[0] as isize * world.stride_x() as isize, step[1] as isize, step[2] as isize * world.h as isize];
+    let blocks_raw = world.raw();
     let mut tmax = [0.0f32; 3];
     set_tmax(&mut tmax, c, o, step, inv);
     let mut t = 0.0f32;
@@ -99,10 +103,16 @@ pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water:
         let col_top = world.column_top(c[0], c[2]);
         let bx = c[0] & !(BRICK - 1);
         let bz = c[2] & !(BRICK - 1);
+        let by = c[1] & !(BRICK - 1);
         let skip_box = if c[1] > col_top {
-            Some(([bx, col_top + 1, bz], [bx + BRICK, sh, bz + BRICK]))
+            let coarse_top = world.coarse_top(c[0], c[2]);
+            if c[1] > coarse_top {
+                let (kx, kz) = (c[0] & !(COARSE - 1), c[2] & !(COARSE - 1));
+                Some(([kx, coarse_top + 1, kz], [kx + COARSE, sh, kz + COARSE]))
+            } else {
+                Some(([bx, col_top + 1, bz], [bx + BRICK, sh, bz + BRICK]))
+            }
         } else if !world.brick_occupied(world.brick_index(c[0], c[1], c[2])) {
-            let by = c[1] & !(BRICK - 1);
             Some(([bx, by, bz], [bx + BRICK, by + BRICK, bz + BRICK]))
         } else {
             None
@@ -125,7 +135,10 @@ pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water:
                 c[k] = if k == a {
                     if step[k] > 0 { bmax[k] } else { bmin[k] - 1 }
                 } else {
-                    floor_i(o[k] + d[k] * t_exit).clamp(bmin[k], bmax[k] - 1)
+                    // The cell never moves against the ray: where the ray grazes an edge,
+                    // rounding could otherwise send it back to the box it came from, forever.
+                    let f = floor_i(o[k] + d[k] * t_exit).clamp(bmin[k], bmax[k] - 1);
+                    if step[k] > 0 { f.max(c[k]) } else if step[k] < 0 { f.min(c[k]) } else { f }
                 };
             }
             set_tmax(&mut tmax, c, o, step, inv);
@@ -133,13 +146,21 @@ pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water:
             axis = a;
             continue;
         }
-        // Occupied brick: step cell by cell until a hit or until the ray leaves the brick.
-        let see_through = if through_water { blocks::WATER } else { blocks::AIR };
-        let stride = [step[0] as isize * world.stride_x() as isize, step[1] as isize, step[2] as isize * world.h as isize];
-        let brick = [c[0] >> BRICK_SHIFT, c[1] >> BRICK_SHIFT, c[2] >> BRICK_SHIFT];
+        // Occupied brick: step cell by cell until a hit or until the ray leaves the brick (or
+        // the world, where a brick sticks out of it).
+        let lo = [bx, by, bz];
+        let span = [
+            ((bx + BRICK).min(size[0]) - 1 - bx) as u32,
+            ((by + BRICK).min(size[1]) - 1 - by) as u32,
+            ((bz + BRICK).min(size[2]) - 1 - bz) as u32,
+        ];
         let mut idx = world.index(c[0], c[1], c[2]) as isize;
         loop {
-            let b = world.get_unchecked_idx(idx as usize);
+            // SAFETY: `c` is inside the world box here (checked above on entry, and the loop
+            // leaves as soon as a step takes it out of the brick clipped to the world), and `idx`
+            // is `world.index(c)`, so it is in bounds of `blocks_raw`.
+            debug_assert!(world.in_bounds(c[0], c[1], c[2]) && idx as usize == world.index(c[0], c[1], c[2]));
+            let b = unsafe { *blocks_raw.get_unchecked(idx as usize) };
             if b != blocks::AIR && b != see_through {
                 return Some(Hit { t, block: b, cell: c, axis, step: if axis < 3 { step[axis] } else { 0 } });
             }
@@ -151,7 +172,7 @@ pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water:
             c[a] += step[a];
             tmax[a] += tdelta[a];
             axis = a;
-            if c[a] >> BRICK_SHIFT != brick[a] {
+            if (c[a] - lo[a]) as u32 > span[a] {
                 break;
             }
             idx += stride[a];
@@ -185,15 +206,13 @@ fn sign(x: f32) -> i32 {
     }
 }
 
+/// Index of the smallest value, the lowest index on ties; written as selects (no branches).
 #[inline]
 fn argmin(v: [f32; 3]) -> usize {
-    if v[0] <= v[1] && v[0] <= v[2] {
-        0
-    } else if v[1] <= v[2] {
-        1
-    } else {
-        2
-    }
+    let lt = v[1] < v[0];
+    let a01 = lt as usize;
+    let m01 = if lt { v[1] } else { v[0] };
+    if v[2] < m01 { 2 } else { a01 }
 }
 
 fn frac(x: f32) -> f32 {

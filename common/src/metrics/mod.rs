@@ -52,7 +52,11 @@ impl MetricsLog {
         let tb_dir = dir.join("tb");
         let tb = EventWriter::create(&tb_dir, now())
             .with_context(|| format!("creating an event file in {}", tb_dir.display()))?;
-        Ok(Self { jsonl: BufWriter::new(file), jsonl_path, tb })
+        Ok(Self {
+            jsonl: BufWriter::new(file),
+            jsonl_path,
+            tb,
+        })
     }
 
     /// One record: `{"step":…,"time":…,"kind":…,"<name>":value,…}` as one JSON line, and a
@@ -100,8 +104,12 @@ impl MetricsLog {
     }
 
     pub fn flush(&mut self) -> Result<()> {
-        self.jsonl.flush().with_context(|| format!("flushing {}", self.jsonl_path.display()))?;
-        self.tb.flush().with_context(|| format!("flushing {}", self.tb.path().display()))
+        self.jsonl
+            .flush()
+            .with_context(|| format!("flushing {}", self.jsonl_path.display()))?;
+        self.tb
+            .flush()
+            .with_context(|| format!("flushing {}", self.tb.path().display()))
     }
 
     /// The event file this process writes, for messages that tell the user where to point
@@ -112,13 +120,18 @@ impl MetricsLog {
 }
 
 fn now() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
 }
 
 fn json_number(v: f64) -> String {
     if v.is_finite() {
         // serde_json writes the shortest text that parses back to the same f64.
-        serde_json::Number::from_f64(v).map(|n| n.to_string()).unwrap_or_else(|| "null".into())
+        serde_json::Number::from_f64(v)
+            .map(|n| n.to_string())
+            .unwrap_or_else(|| "null".into())
     } else {
         "null".into()
     }
@@ -139,8 +152,10 @@ mod tests {
     }
 
     fn event_files(dir: &Path) -> Vec<PathBuf> {
-        let mut v: Vec<PathBuf> =
-            std::fs::read_dir(dir.join("tb")).unwrap().map(|e| e.unwrap().path()).collect();
+        let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join("tb"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
         v.sort();
         v
     }
@@ -176,18 +191,30 @@ mod tests {
         let raw = std::fs::read_to_string(dir.path().join(JSONL_NAME)).unwrap();
         let first = raw.lines().next().unwrap();
         let pos = |k: &str| first.find(&format!("\"{k}\"")).unwrap();
-        assert!(pos("step") < pos("time") && pos("time") < pos("kind") && pos("kind") < pos("loss") && pos("loss") < pos("lr"));
+        assert!(
+            pos("step") < pos("time")
+                && pos("time") < pos("kind")
+                && pos("kind") < pos("loss")
+                && pos("loss") < pos("lr")
+        );
     }
 
     #[test]
     fn metrics_torn_last_line_costs_only_that_record() {
         let dir = tempfile::tempdir().unwrap();
-        std::fs::write(dir.path().join(JSONL_NAME), "{\"step\":1,\"time\":1.0,\"kind\":\"train\",\"loss\":0.5}\n{\"step\":2,\"ti").unwrap();
+        std::fs::write(
+            dir.path().join(JSONL_NAME),
+            "{\"step\":1,\"time\":1.0,\"kind\":\"train\",\"loss\":0.5}\n{\"step\":2,\"ti",
+        )
+        .unwrap();
         let mut log = MetricsLog::open(dir.path()).unwrap();
         log.log("train", 3, &[("loss", 0.25)]).unwrap();
         log.flush().unwrap();
         let raw = std::fs::read_to_string(dir.path().join(JSONL_NAME)).unwrap();
-        let parsed: Vec<Value> = raw.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+        let parsed: Vec<Value> = raw
+            .lines()
+            .filter_map(|l| serde_json::from_str(l).ok())
+            .collect();
         assert_eq!(parsed.len(), 2);
         assert_eq!(parsed[1]["step"], 3);
         assert_eq!(parsed[1]["loss"].as_f64(), Some(0.25));
@@ -197,7 +224,17 @@ mod tests {
     fn metrics_non_finite_is_null_in_json_and_absent_in_tb() {
         let dir = tempfile::tempdir().unwrap();
         let mut log = MetricsLog::open(dir.path()).unwrap();
-        log.log("train", 7, &[("a", f64::NAN), ("b", 2.0), ("c", f64::INFINITY), ("d", f64::NEG_INFINITY)]).unwrap();
+        log.log(
+            "train",
+            7,
+            &[
+                ("a", f64::NAN),
+                ("b", 2.0),
+                ("c", f64::INFINITY),
+                ("d", f64::NEG_INFINITY),
+            ],
+        )
+        .unwrap();
         // All values non-finite: the JSON record is still written, TB gets no empty event.
         log.log("train", 8, &[("a", f64::NAN)]).unwrap();
         log.flush().unwrap();
@@ -211,7 +248,11 @@ mod tests {
         assert!(recs[1]["a"].is_null());
 
         let events = read_events(&std::fs::read(log.event_file()).unwrap()).unwrap();
-        assert_eq!(events.len(), 2, "file_version event plus one scalar event: {events:?}");
+        assert_eq!(
+            events.len(),
+            2,
+            "file_version event plus one scalar event: {events:?}"
+        );
         assert_eq!(events[1].step, 7);
         assert_eq!(events[1].values, vec![("train/b".to_string(), 2.0f32)]);
     }
@@ -223,7 +264,9 @@ mod tests {
         assert!(log.log("train", 1, &[("step", 1.0)]).is_err());
         assert!(log.log("train", 1, &[("x", 1.0), ("x", 2.0)]).is_err());
         log.flush().unwrap();
-        assert!(std::fs::read_to_string(dir.path().join(JSONL_NAME)).unwrap().is_empty());
+        assert!(std::fs::read_to_string(dir.path().join(JSONL_NAME))
+            .unwrap()
+            .is_empty());
     }
 
     #[test]
@@ -231,9 +274,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let before = now();
         let mut log = MetricsLog::open(dir.path()).unwrap();
-        log.log("train", 0, &[("loss", 1.5), ("entropy", -0.125)]).unwrap();
+        log.log("train", 0, &[("loss", 1.5), ("entropy", -0.125)])
+            .unwrap();
         log.log("train", 100, &[("loss", 0.75)]).unwrap();
-        log.log("eval", 12_345_678_901, &[("success_rate", 0.3)]).unwrap();
+        log.log("eval", 12_345_678_901, &[("success_rate", 0.3)])
+            .unwrap();
         log.flush().unwrap();
         let after = now();
 
@@ -250,11 +295,17 @@ mod tests {
         assert_eq!(events[0].file_version.as_deref(), Some("brain.Event:2"));
         assert!(events[0].values.is_empty());
         assert!(events[0].wall_time >= before && events[0].wall_time <= after);
-        let got: Vec<(u64, Vec<(String, f32)>)> = events[1..].iter().map(|e| (e.step, e.values.clone())).collect();
+        let got: Vec<(u64, Vec<(String, f32)>)> = events[1..]
+            .iter()
+            .map(|e| (e.step, e.values.clone()))
+            .collect();
         assert_eq!(
             got,
             vec![
-                (0, vec![("train/loss".into(), 1.5), ("train/entropy".into(), -0.125)]),
+                (
+                    0,
+                    vec![("train/loss".into(), 1.5), ("train/entropy".into(), -0.125)]
+                ),
                 (100, vec![("train/loss".into(), 0.75)]),
                 (12_345_678_901, vec![("eval/success_rate".into(), 0.3f32)]),
             ]
@@ -268,7 +319,10 @@ mod tests {
         for i in [3, 9, 20, bytes.len() - 1] {
             let mut bad = bytes.clone();
             bad[i] ^= 0x10;
-            assert!(read_events(&bad).is_err(), "corruption at byte {i} went unnoticed");
+            assert!(
+                read_events(&bad).is_err(),
+                "corruption at byte {i} went unnoticed"
+            );
         }
 
         // A second open (a resumed run) gets its own event file and keeps the old one intact.

@@ -49,11 +49,16 @@ pub fn plot(metrics_dir: &Path, out_dir: &Path, figures: &[Figure]) -> Result<Ve
             }
         }
         if f.file.is_empty() || f.file.contains(['/', '\\']) {
-            bail!("figure {:?}: file {:?} must be a plain file name", f.title, f.file);
+            bail!(
+                "figure {:?}: file {:?} must be a plain file name",
+                f.title,
+                f.file
+            );
         }
     }
     let path = metrics_dir.join(JSONL_NAME);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let wanted: Vec<&(String, String)> = figures.iter().flat_map(|f| &f.series).collect();
     let data = collect(&text, &wanted);
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
@@ -62,7 +67,12 @@ pub fn plot(metrics_dir: &Path, out_dir: &Path, figures: &[Figure]) -> Result<Ve
         let series: Vec<(String, Vec<(f64, f64)>)> = f
             .series
             .iter()
-            .map(|key| (format!("{}/{}", key.0, key.1), data.get(key).map(to_points).unwrap_or_default()))
+            .map(|key| {
+                (
+                    format!("{}/{}", key.0, key.1),
+                    data.get(key).map(to_points).unwrap_or_default(),
+                )
+            })
             .collect();
         if series.iter().all(|(_, p)| p.is_empty()) {
             tracing::warn!(figure = %f.title, file = %path.display(), "no data for any series of this figure");
@@ -80,11 +90,14 @@ type Series = BTreeMap<u64, f64>;
 fn collect(text: &str, wanted: &[&(String, String)]) -> BTreeMap<(String, String), Series> {
     let mut data: BTreeMap<(String, String), Series> = BTreeMap::new();
     for line in text.lines() {
-        let Ok(serde_json::Value::Object(rec)) = serde_json::from_str::<serde_json::Value>(line) else {
+        let Ok(serde_json::Value::Object(rec)) = serde_json::from_str::<serde_json::Value>(line)
+        else {
             continue;
         };
-        let (Some(kind), Some(step)) = (rec.get("kind").and_then(|k| k.as_str()), rec.get("step").and_then(|s| s.as_u64()))
-        else {
+        let (Some(kind), Some(step)) = (
+            rec.get("kind").and_then(|k| k.as_str()),
+            rec.get("step").and_then(|s| s.as_u64()),
+        ) else {
             continue;
         };
         for key in wanted.iter().filter(|k| k.0 == kind) {
@@ -134,6 +147,9 @@ fn draw(fig: &Figure, series: &[(String, Vec<(f64, f64)>)], out: &Path) -> Resul
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         root.fill(&WHITE)?;
         let (x_range, y_range) = ranges(series);
+        // Enough decimals to tell ticks apart whether the values are losses or learning rates.
+        let span = y_range.end - y_range.start;
+        let decimals = (2.0 - span.log10().floor()).clamp(0.0, 8.0) as usize;
         let mut chart = ChartBuilder::on(&root)
             .caption(&fig.title, ("sans-serif", 28))
             .margin(16)
@@ -144,7 +160,7 @@ fn draw(fig: &Figure, series: &[(String, Vec<(f64, f64)>)], out: &Path) -> Resul
             .configure_mesh()
             .x_desc("step")
             .x_label_formatter(&|x| compact(*x))
-            .y_label_formatter(&|y| format!("{y:.3}"))
+            .y_label_formatter(&|y| format!("{y:.decimals$}"))
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 17))
             .light_line_style(RGBColor(235, 235, 235))
@@ -161,7 +177,9 @@ fn draw(fig: &Figure, series: &[(String, Vec<(f64, f64)>)], out: &Path) -> Resul
             chart
                 .draw_series(LineSeries::new(smoothed, color.stroke_width(2)))?
                 .label(label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()
@@ -186,7 +204,11 @@ fn ranges(series: &[(String, Vec<(f64, f64)>)]) -> (std::ops::Range<f64>, std::o
             return 0.0..1.0;
         }
         // A flat series (or a single point) still needs an axis with some extent.
-        let pad = if hi > lo { (hi - lo) * 0.05 } else { lo.abs().max(1.0) * 0.05 };
+        let pad = if hi > lo {
+            (hi - lo) * 0.05
+        } else {
+            lo.abs().max(1.0) * 0.05
+        };
         (lo - pad)..(hi + pad)
     };
     let x = bounds(pts().map(|p| p.0).collect());
@@ -207,7 +229,11 @@ fn compact(x: f64) -> String {
         (x, "", 0)
     };
     let s = format!("{v:.digits$}");
-    let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.') } else { &s };
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.')
+    } else {
+        &s
+    };
     format!("{s}{unit}")
 }
 
@@ -223,9 +249,18 @@ mod tests {
         for step in 0..200u64 {
             let t = step as f64;
             let noise = ((t * 12.9898).sin() * 43758.5453).fract() * 0.2;
-            log.log("train", step * 1000, &[("loss", 2.0 * (-t / 60.0).exp() + noise), ("entropy", 1.0 - t / 400.0)]).unwrap();
+            log.log(
+                "train",
+                step * 1000,
+                &[
+                    ("loss", 2.0 * (-t / 60.0).exp() + noise),
+                    ("entropy", 1.0 - t / 400.0),
+                ],
+            )
+            .unwrap();
             if step % 20 == 0 {
-                log.log("eval", step * 1000, &[("return", t / 100.0)]).unwrap();
+                log.log("eval", step * 1000, &[("return", t / 100.0)])
+                    .unwrap();
             }
         }
         log.flush().unwrap();
@@ -234,7 +269,10 @@ mod tests {
             Figure {
                 title: "Training loss and entropy".into(),
                 file: "train.png".into(),
-                series: vec![("train".into(), "loss".into()), ("train".into(), "entropy".into())],
+                series: vec![
+                    ("train".into(), "loss".into()),
+                    ("train".into(), "entropy".into()),
+                ],
                 ema: Some(0.9),
             },
             Figure {
@@ -252,7 +290,11 @@ mod tests {
             let bg = *img.get_pixel(0, 0);
             assert_eq!(bg, image::Rgb([255, 255, 255]));
             let differing = img.pixels().filter(|&&px| px != bg).count();
-            assert!(differing > 2000, "{}: only {differing} non-background pixels", p.display());
+            assert!(
+                differing > 2000,
+                "{}: only {differing} non-background pixels",
+                p.display()
+            );
         }
         // Both series of the first figure are drawn, in their own colours.
         let img = image::open(&written[0]).unwrap().to_rgb8();
@@ -260,8 +302,16 @@ mod tests {
             let n = img.pixels().filter(|px| px.0 == [c.0, c.1, c.2]).count();
             assert!(n > 100, "colour {c:?} has only {n} pixels");
         }
-        if let Ok(keep) = std::env::var("METRICS_KEEP_PNG") {
-            std::fs::copy(&written[0], keep).unwrap();
+        // For looking at the figure and feeding the event file to TensorBoard's reader by hand.
+        if let Ok(keep) = std::env::var("METRICS_KEEP_DIR") {
+            let keep = Path::new(&keep);
+            std::fs::create_dir_all(keep).unwrap();
+            std::fs::copy(&written[0], keep.join("train.png")).unwrap();
+            std::fs::copy(
+                log.event_file(),
+                keep.join(log.event_file().file_name().unwrap()),
+            )
+            .unwrap();
         }
     }
 
@@ -278,15 +328,26 @@ mod tests {
         .join("\n");
         let key = ("train".to_string(), "loss".to_string());
         let data = collect(&text, &[&key]);
-        assert_eq!(to_points(&data[&key]), vec![(1.0, 1.0), (2.0, 2.5), (3.0, 3.0)]);
+        assert_eq!(
+            to_points(&data[&key]),
+            vec![(1.0, 1.0), (2.0, 2.5), (3.0, 3.0)]
+        );
     }
 
     #[test]
     fn metrics_ema_and_bad_figures() {
-        assert_eq!(ema(&[(0.0, 1.0), (1.0, 3.0), (2.0, 3.0)], 0.5), vec![(0.0, 1.0), (1.0, 2.0), (2.0, 2.5)]);
+        assert_eq!(
+            ema(&[(0.0, 1.0), (1.0, 3.0), (2.0, 3.0)], 0.5),
+            vec![(0.0, 1.0), (1.0, 2.0), (2.0, 2.5)]
+        );
         let dir = tempfile::tempdir().unwrap();
         MetricsLog::open(dir.path()).unwrap().flush().unwrap();
-        let fig = |file: &str, ema| Figure { title: "t".into(), file: file.into(), series: vec![], ema };
+        let fig = |file: &str, ema| Figure {
+            title: "t".into(),
+            file: file.into(),
+            series: vec![],
+            ema,
+        };
         assert!(plot(dir.path(), dir.path(), &[fig("a.png", Some(1.0))]).is_err());
         assert!(plot(dir.path(), dir.path(), &[fig("../a.png", None)]).is_err());
         // An empty figure still renders, so a dashboard never points at a missing file.

@@ -16,7 +16,9 @@ use std::path::{Path, PathBuf};
 /// TensorBoard refuses records whose CRC is unmasked; the mask keeps a CRC of data that itself
 /// contains CRCs from looking valid.
 pub(crate) fn masked_crc32c(data: &[u8]) -> u32 {
-    crc32c::crc32c(data).rotate_right(15).wrapping_add(0xa282_ead8)
+    crc32c::crc32c(data)
+        .rotate_right(15)
+        .wrapping_add(0xa282_ead8)
 }
 
 pub(crate) struct EventWriter {
@@ -30,7 +32,12 @@ impl EventWriter {
     pub(crate) fn create(dir: &Path, wall_time: f64) -> io::Result<Self> {
         std::fs::create_dir_all(dir)?;
         let base = format!("events.out.tfevents.{}.{}", wall_time as u64, hostname());
-        let open = |name: &str| OpenOptions::new().write(true).create_new(true).open(dir.join(name));
+        let open = |name: &str| {
+            OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(dir.join(name))
+        };
         // Two starts in the same second (a crash loop) must not share a file.
         let (file, name) = match open(&base) {
             Ok(f) => (f, base),
@@ -40,7 +47,10 @@ impl EventWriter {
             }
             Err(e) => return Err(e),
         };
-        let mut w = Self { out: BufWriter::new(file), path: dir.join(name) };
+        let mut w = Self {
+            out: BufWriter::new(file),
+            path: dir.join(name),
+        };
         let mut ev = Vec::new();
         put_f64(&mut ev, 1, wall_time);
         put_bytes(&mut ev, 3, b"brain.Event:2");
@@ -54,7 +64,12 @@ impl EventWriter {
 
     /// One `Event` carrying every scalar of one `log` call; non-finite values are the caller's
     /// business (they are dropped before this).
-    pub(crate) fn write_scalars(&mut self, wall_time: f64, step: u64, scalars: &[(String, f32)]) -> io::Result<()> {
+    pub(crate) fn write_scalars(
+        &mut self,
+        wall_time: f64,
+        step: u64,
+        scalars: &[(String, f32)],
+    ) -> io::Result<()> {
         let mut summary = Vec::new();
         for (tag, value) in scalars {
             let mut v = Vec::new();
@@ -93,8 +108,15 @@ fn hostname() -> String {
         String::new()
     };
     // The name becomes part of a file name: keep it to characters that are safe there.
-    let name: String = name.chars().filter(|c| c.is_ascii_alphanumeric() || "-_.".contains(*c)).collect();
-    if name.is_empty() { "localhost".into() } else { name }
+    let name: String = name
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || "-_.".contains(*c))
+        .collect();
+    if name.is_empty() {
+        "localhost".into()
+    } else {
+        name
+    }
 }
 
 const WIRE_VARINT: u64 = 0;
@@ -155,7 +177,10 @@ pub(crate) mod read {
         while !rest.is_empty() {
             let take = |rest: &mut &[u8], n: usize| -> Result<Vec<u8>, String> {
                 if rest.len() < n {
-                    return Err(format!("truncated record: need {n} bytes, have {}", rest.len()));
+                    return Err(format!(
+                        "truncated record: need {n} bytes, have {}",
+                        rest.len()
+                    ));
                 }
                 let (a, b) = rest.split_at(n);
                 *rest = b;
@@ -229,19 +254,31 @@ pub(crate) mod read {
             match (field, f) {
                 (1, Field::Fixed64(b)) => ev.wall_time = f64::from_le_bytes(b),
                 (2, Field::Varint(v)) => ev.step = v,
-                (3, Field::Len(s)) => ev.file_version = Some(String::from_utf8(s.to_vec()).map_err(|e| e.to_string())?),
+                (3, Field::Len(s)) => {
+                    ev.file_version =
+                        Some(String::from_utf8(s.to_vec()).map_err(|e| e.to_string())?)
+                }
                 (5, Field::Len(summary)) => {
                     for (sf, value) in fields(summary)? {
-                        let (1, Field::Len(value)) = (sf, value) else { return Err("bad Summary field".into()) };
+                        let (1, Field::Len(value)) = (sf, value) else {
+                            return Err("bad Summary field".into());
+                        };
                         let (mut tag, mut simple) = (None, None);
                         for (vf, x) in fields(value)? {
                             match (vf, x) {
-                                (1, Field::Len(s)) => tag = Some(String::from_utf8(s.to_vec()).map_err(|e| e.to_string())?),
+                                (1, Field::Len(s)) => {
+                                    tag = Some(
+                                        String::from_utf8(s.to_vec()).map_err(|e| e.to_string())?,
+                                    )
+                                }
                                 (2, Field::Fixed32(b)) => simple = Some(f32::from_le_bytes(b)),
                                 _ => return Err("bad Summary.Value field".into()),
                             }
                         }
-                        ev.values.push((tag.ok_or("value without tag")?, simple.ok_or("value without simple_value")?));
+                        ev.values.push((
+                            tag.ok_or("value without tag")?,
+                            simple.ok_or("value without simple_value")?,
+                        ));
                     }
                 }
                 (n, _) => return Err(format!("unexpected Event field {n}")),

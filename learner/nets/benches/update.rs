@@ -43,7 +43,9 @@ fn main() {
         if !want(case) {
             return;
         }
-        let o: Vec<String> = deter.map(|d| vec![format!("model.deter={d}")]).unwrap_or_default();
+        let mut o: Vec<String> = deter.map(|d| vec![format!("model.deter={d}")]).unwrap_or_default();
+        // NETS_BENCH_SET="model.cnn_depth=16,replay.batch=8": extra config overrides for every row.
+        o.extend(std::env::var("NETS_BENCH_SET").unwrap_or_default().split(',').filter(|s| !s.is_empty()).map(str::to_owned));
         let s = run(preset, b, 32, &o, iters, device);
         let d = deter.map_or("preset".to_string(), |d| d.to_string());
         println!("| {case} | {preset} | {b}×32 | {d} | {s:.3} | {:.2} | {:.0} |", 1.0 / s, peak_rss_mib());
