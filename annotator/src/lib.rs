@@ -1,26 +1,26 @@
-//! The LS-Imagine annotator process. Its affordance pipeline (virtual exploration, the multimodal
-//! U-Net, batched serving) is the annotator issue's work; until then it holds the affordance service
-//! open and answers every request with `NOT_READY`, so actors can tell "no maps yet" from "no
-//! annotator".
+//! The LS-Imagine annotator (paper §3.2.1–3.2.2): affordance maps by virtual exploration of
+//! random-agent frames, a multimodal U-Net trained on them, and the service that answers the
+//! actors' map requests with the U-Net. See docs/annotator.md.
 
-mod serve;
+pub mod annotate;
+pub mod cli;
+pub mod collect;
+pub mod dataset;
+pub mod eval;
+pub mod explore;
+pub mod fuse;
+pub mod progress;
+pub mod scorer;
+pub mod serve;
+pub mod text;
+pub mod train;
+pub mod unet;
 
-/// Error code of a response: no map could be made yet.
-pub const NOT_READY: u32 = 1;
-
-/// Affordance maps for the actors.
-#[derive(Debug, clap::Parser)]
-#[command(name = "annotator", version)]
-pub struct Cli {
-    #[command(flatten)]
-    pub config: common::config::ConfigArgs,
-    #[command(flatten)]
-    pub log: common::telemetry::LogArgs,
-}
+pub use serve::{BAD_SIZE, BAD_TASK, FAILED, NOT_READY, OK};
 
 pub fn main() -> std::process::ExitCode {
     use clap::Parser;
-    let cli = Cli::parse();
+    let cli = cli::Cli::parse();
     common::telemetry::init("annotator", &cli.log);
-    common::telemetry::exit_on_error(serve::serve(cli))
+    common::telemetry::exit_on_error(cli::run(cli))
 }

@@ -92,7 +92,14 @@ pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water:
     set_tmax(&mut tmax, c, o, step, inv);
     let mut t = 0.0f32;
     let mut axis = 3usize;
+    // Every pass moves the cell forward along the ray, so a ray crosses at most sx + sh + sz
+    // boxes; a cap turns any rounding corner case (a ray grazing edges) into "sky", never a hang.
+    let mut budget = 2 * (sx + sh + sz) + 16;
     loop {
+        budget -= 1;
+        if budget < 0 {
+            return None;
+        }
         // Out of the world's box, or above everything while rising: nothing more to hit.
         if c[0] < 0 || c[2] < 0 || c[0] >= sx || c[2] >= sz || c[1] >= sh || (c[1] > top && step[1] >= 0) {
             return None;

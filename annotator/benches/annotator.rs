@@ -1,0 +1,109 @@
+//! `cargo bench -p annotator` (harness = false): annotation time per frame with the semantic
+//! scorer, U-Net maps/s batched vs batch 1 (cpu preset), service round-trip latency p50/p99.
+//! One libtorch thread unless ANN_THREADS says otherwise.
+
+use annotator::annotate::Annotator;
+use annotator::collect::collect_part;
+use annotator::dataset::{Layout, Split};
+use annotator::serve::{serve, MapEngine, MapRequest};
+use annotator::train::{self, Checkpoint};
+use annotator::unet::{Model, UNetConfig};
+use common::config::Config;
+use common::service::{AffordanceRequest, Services, MAX_FRAME_BYTES};
+use common::shutdown::Shutdown;
+use std::time::{Duration, Instant};
+use world::TaskKind;
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p) as usize]
+}
+
+fn main() {
+    let threads: i32 = std::env::var("ANN_THREADS").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
+    tch::set_num_threads(threads);
+    let dir = tempfile::tempdir().unwrap();
+    let prefix = format!("bench-ann-{}", std::process::id());
+    let cfg = Config::load(Some("cpu"), None, &[format!("run.dir={:?}", dir.path().display().to_string()), format!("transport.prefix={prefix:?}")]).unwrap();
+    println!("libtorch threads: {threads}; frames {}×{}", cfg.world.render_width, cfg.world.render_height);
+
+    // 1. Annotation, semantic scorer, at render resolution.
+    let samples = collect_part(&cfg, TaskKind::Log, Split::Train, 0, 40, || {}).unwrap();
+    let mut ann = Annotator::new(&cfg.annotator).unwrap();
+    let t = Instant::now();
+    for s in samples.iter().cycle().take(200) {
+        std::hint::black_box(ann.annotate_sample(TaskKind::Log, s).unwrap());
+    }
+    println!("annotate (semantic scorer, 81 windows × 16 zoom frames): {:.2} ms/frame", t.elapsed().as_secs_f64() * 1e3 / 200.0);
+
+    // 2. U-Net maps/s from 256×160 frames (resize in, forward, resize out).
+    tch::manual_seed(0);
+    let ucfg = UNetConfig::new(&cfg.annotator);
+    let model = Model::new(&ucfg, tch::Device::Cpu);
+    let ck = Checkpoint { unet: ucfg, tasks: vec!["log".into()], epoch: 1, epochs: 1, losses: vec![] };
+    let unet_dir = Layout::new(dir.path()).unet_dir();
+    train::save(&unet_dir, &model, &ck).unwrap();
+    let engine = MapEngine::new(model, ck);
+    let (w, h) = (cfg.world.render_width, cfg.world.render_height);
+    for batch in [1usize, 8, 32, 64] {
+        let reqs: Vec<MapRequest> = samples.iter().cycle().take(batch).map(|s| MapRequest { task: TaskKind::Log, width: w, height: h, rgb: &s.rgb }).collect();
+        engine.maps(&reqs);
+        let t = Instant::now();
+        let mut n = 0;
+        while t.elapsed() < Duration::from_secs(3) {
+            std::hint::black_box(engine.maps(&reqs));
+            n += batch;
+        }
+        println!("U-Net cpu preset, batch {batch:>2}: {:.0} maps/s", n as f64 / t.elapsed().as_secs_f64());
+    }
+    drop(engine);
+
+    // 3. Service round trip, one client, one request in flight.
+    let stop = Shutdown::manual();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let server = {
+        let (cfg, stop) = (cfg.clone(), stop.clone());
+        std::thread::Builder::new().stack_size(16 << 20).spawn(move || serve(&cfg, &stop, move || tx.send(()).unwrap())).unwrap()
+    };
+    rx.recv().unwrap();
+    let client_thread = {
+        let (cfg, rgb) = (cfg.clone(), samples[0].rgb.clone());
+        std::thread::Builder::new()
+            .stack_size(16 << 20)
+            .spawn(move || {
+                let services = Services::new("bench-client", &cfg.service_prefix(), cfg.actor.count, &cfg.transport).unwrap();
+                let port = services.affordance_service().unwrap();
+                let client = port.client_builder().create().unwrap();
+                let mut req = AffordanceRequest { actor: 0, task: 0, width: w as u32, height: h as u32, seq: 0, frame: [0; MAX_FRAME_BYTES] };
+                req.frame[..rgb.len()].copy_from_slice(&rgb);
+                let mut rtt = Vec::new();
+                for seq in 0..300u64 {
+                    req.seq = seq;
+                    let t = Instant::now();
+                    let r = client.loan_uninit().unwrap().write_payload(AffordanceRequest { ..req });
+                    let pending = r.send().unwrap();
+                    loop {
+                        if let Some(resp) = pending.receive().unwrap() {
+                            assert_eq!(resp.payload().seq, seq);
+                            break;
+                        }
+                        std::hint::spin_loop();
+                    }
+                    if seq >= 20 {
+                        rtt.push(t.elapsed().as_secs_f64() * 1e3);
+                    }
+                }
+                rtt
+            })
+            .unwrap()
+    };
+    let mut rtt = client_thread.join().unwrap();
+    stop.request();
+    server.join().unwrap().unwrap();
+    println!(
+        "service round trip (256×160 frame in, map out, batch wait {} µs): p50 {:.2} ms, p99 {:.2} ms",
+        cfg.annotator.serve_max_wait_us,
+        pct(&mut rtt, 0.5),
+        pct(&mut rtt, 0.99)
+    );
+}

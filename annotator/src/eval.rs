@@ -1,0 +1,156 @@
+//! Held-out evaluation of the U-Net against the annotations: MSE, and the share of frames whose
+//! U-Net peak lies in the annotation's top region; plus a (frame | annotation | U-Net map) strip.
+
+use crate::dataset::{Layout, Split};
+use crate::fuse::peak;
+use crate::train::{self, LabelledSet};
+use crate::unet::{self, Model};
+use anyhow::{Context, Result};
+use common::config::Config;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use tch::{Kind, Tensor};
+use world::TaskKind;
+
+/// The top region of an annotation: values within the top 20 % of its range. A flat map (range
+/// below 0.05) prefers nothing, so all of it is "top".
+pub const TOP_SHARE: f32 = 0.2;
+pub const FLAT_RANGE: f32 = 0.05;
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Metrics {
+    pub task: String,
+    pub frames: usize,
+    pub mse: f64,
+    /// Share of all frames whose U-Net peak is inside the annotation's top region.
+    pub peak_agreement: f64,
+    /// The same over frames whose annotation is not flat (the target is in view).
+    pub peaked_frames: usize,
+    pub peak_agreement_peaked: f64,
+    /// Share of frames with the target in view whose U-Net peak is on a target pixel.
+    pub unet_peak_on_target: f64,
+}
+
+/// Predicted maps [N, S, S] in batches.
+pub fn predict_all(model: &Model, set: &LabelledSet, batch: i64) -> Tensor {
+    let n = set.len() as i64;
+    let parts: Vec<Tensor> = (0..n).step_by(batch as usize).map(|i| model.predict(&set.images.narrow(0, i, batch.min(n - i)), &set.ids.narrow(0, i, batch.min(n - i)))).collect();
+    Tensor::cat(&parts, 0)
+}
+
+pub fn top_region(a: &[f32]) -> Vec<bool> {
+    let (lo, hi) = a.iter().fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+    if hi - lo < FLAT_RANGE {
+        return vec![true; a.len()];
+    }
+    let cut = hi - TOP_SHARE * (hi - lo);
+    a.iter().map(|&v| v >= cut).collect()
+}
+
+pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor) -> Metrics {
+    let s = pred.size()[1] as usize;
+    let mse = pred.mse_loss(&set.targets, tch::Reduction::Mean).double_value(&[]);
+    let (mut agree, mut peaked, mut agree_peaked, mut with_target, mut on_target) = (0, 0, 0, 0, 0);
+    for i in 0..set.len() {
+        let p = Vec::<f32>::try_from(pred.get(i as i64).flatten(0, -1)).expect("f32 map");
+        let a = Vec::<f32>::try_from(set.targets.get(i as i64).flatten(0, -1)).expect("f32 map");
+        let (x, y) = peak(&p, s);
+        let top = top_region(&a);
+        let flat = top.iter().all(|&t| t);
+        let hit = top[y * s + x];
+        agree += hit as usize;
+        if !flat {
+            peaked += 1;
+            agree_peaked += hit as usize;
+        }
+        if let Some(sample) = set.samples.get(i) {
+            let (w, h) = (sample.meta.width as usize, sample.meta.height as usize);
+            let target = set.tasks[i].target_class();
+            if sample.semantic.contains(&target) {
+                with_target += 1;
+                let (fx, fy) = ((x * w + w / 2) / s, (y * h + h / 2) / s);
+                on_target += (sample.semantic[fy.min(h - 1) * w + fx.min(w - 1)] == target) as usize;
+            }
+        }
+    }
+    let share = |a: usize, b: usize| if b > 0 { a as f64 / b as f64 } else { 0.0 };
+    Metrics {
+        task: task.into(),
+        frames: set.len(),
+        mse,
+        peak_agreement: share(agree, set.len()),
+        peaked_frames: peaked,
+        peak_agreement_peaked: share(agree_peaked, peaked),
+        unet_peak_on_target: share(on_target, with_target),
+    }
+}
+
+fn gray(v: f32) -> [u8; 3] {
+    let g = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    [g, g, g]
+}
+
+/// Rows of (frame | annotation | U-Net map) at frame resolution.
+pub fn write_strip(path: &Path, set: &LabelledSet, pred: &Tensor, rows: &[usize]) -> Result<()> {
+    let Some(first) = rows.first().map(|&i| &set.samples[i]) else { return Ok(()) };
+    let (w, h) = (first.meta.width as usize, first.meta.height as usize);
+    let gap = 4;
+    let (iw, ih) = (3 * w + 2 * gap, rows.len() * h + (rows.len() - 1) * gap);
+    let mut img = image::RgbImage::from_pixel(iw as u32, ih as u32, image::Rgb([255, 255, 255]));
+    for (r, &i) in rows.iter().enumerate() {
+        let sm = &set.samples[i];
+        if (sm.meta.width as usize, sm.meta.height as usize) != (w, h) {
+            continue;
+        }
+        let map = unet::resize(&pred.get(i as i64).view([1, 1, pred.size()[1], pred.size()[2]]), h as i64, w as i64);
+        let map = Vec::<f32>::try_from(map.flatten(0, -1).to_kind(Kind::Float))?;
+        let y0 = r * (h + gap);
+        for y in 0..h {
+            for x in 0..w {
+                let k = y * w + x;
+                let px = [sm.rgb[3 * k], sm.rgb[3 * k + 1], sm.rgb[3 * k + 2]];
+                img.put_pixel(x as u32, (y0 + y) as u32, image::Rgb(px));
+                img.put_pixel((w + gap + x) as u32, (y0 + y) as u32, image::Rgb(gray(set.labels[i][k])));
+                img.put_pixel((2 * (w + gap) + x) as u32, (y0 + y) as u32, image::Rgb(gray(map[k])));
+            }
+        }
+    }
+    std::fs::create_dir_all(path.parent().expect("strip has a directory"))?;
+    img.save(path).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// Strip rows: peaked annotations first (they show the most), then the rest.
+pub fn strip_rows(set: &LabelledSet, n: usize) -> Vec<usize> {
+    let peaked = |i: &usize| !top_region(&set.labels[*i]).iter().all(|&t| t);
+    let mut rows: Vec<usize> = (0..set.len()).filter(peaked).take(n.div_ceil(2) + n / 3).collect();
+    rows.extend((0..set.len()).filter(|i| !peaked(i)).take(n.saturating_sub(rows.len())));
+    let rest: Vec<usize> = (0..set.len()).filter(|i| !rows.contains(i)).take(n.saturating_sub(rows.len())).collect();
+    rows.extend(rest);
+    rows.truncate(n);
+    rows
+}
+
+/// The `eval` command: metrics.json and strip-<task>.png under <run>/annotator/eval.
+pub fn eval(cfg: &Config, tasks: &[TaskKind]) -> Result<Vec<Metrics>> {
+    tch::set_num_threads(cfg.annotator.torch_threads as i32);
+    let layout = Layout::new(&cfg.run.dir);
+    let (model, ck) = train::load_model(&layout.unet_dir(), train::device(cfg))?
+        .with_context(|| format!("no U-Net checkpoint under {}: run `annotator train` first", layout.unet_dir().display()))?;
+    let tasks: Vec<TaskKind> = if tasks.is_empty() { ck.task_kinds() } else { tasks.to_vec() };
+    let mut all = Vec::new();
+    let bar = crate::progress::bar(tasks.len() as u64, "eval");
+    for task in tasks {
+        let set = LabelledSet::load(&layout, &[task], Split::Heldout, &model.net.cfg, true)?;
+        let pred = predict_all(&model, &set, 64);
+        let m = metrics(task.name(), &set, &pred);
+        write_strip(&layout.eval_dir().join(format!("strip-{task}.png")), &set, &pred, &strip_rows(&set, cfg.annotator.strip_frames))?;
+        tracing::info!(%task, frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, "held-out");
+        all.push(m);
+        bar.inc(1);
+    }
+    bar.finish();
+    std::fs::create_dir_all(layout.eval_dir())?;
+    std::fs::write(layout.eval_dir().join("metrics.json"), serde_json::to_vec_pretty(&all)?)?;
+    Ok(all)
+}

@@ -1,0 +1,176 @@
+//! The multimodal U-Net (paper §3.2.2 and appendix, reference §4.2): a Swin-Unet whose encoder
+//! features are fused with the instruction at every scale, and a sigmoid affordance map out.
+
+mod fusion;
+mod swin;
+
+pub use fusion::TextFusion;
+
+use crate::text::{TextEncoder, TextFeatures};
+use common::config::AnnotatorConfig;
+use serde::{Deserialize, Serialize};
+use swin::{PatchExpand, PatchMerging, SwinBlock};
+use tch::nn::{self, Module};
+use tch::{Device, Kind, Tensor};
+
+/// MineCLIP's image statistics, which the reference normalises the U-Net's input with.
+pub const MEAN: [f64; 3] = [0.3331, 0.3245, 0.3051];
+pub const STD: [f64; 3] = [0.2439, 0.2493, 0.2873];
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct UNetConfig {
+    pub input: i64,
+    pub patch: i64,
+    pub embed: i64,
+    pub depths: Vec<i64>,
+    pub heads: Vec<i64>,
+    pub window: i64,
+    pub text_dim: i64,
+    pub max_tokens: i64,
+}
+
+impl UNetConfig {
+    pub fn new(c: &AnnotatorConfig) -> Self {
+        Self {
+            input: c.unet_input as i64,
+            patch: c.unet_patch as i64,
+            embed: c.unet_embed as i64,
+            depths: c.unet_depths.iter().map(|&d| d as i64).collect(),
+            heads: c.unet_heads.iter().map(|&d| d as i64).collect(),
+            window: c.unet_window as i64,
+            text_dim: c.text_dim as i64,
+            max_tokens: c.text_max_tokens as i64,
+        }
+    }
+}
+
+#[derive(Debug)]
+pub struct UNet {
+    pub cfg: UNetConfig,
+    text: TextEncoder,
+    embed: nn::Conv2D,
+    embed_norm: nn::LayerNorm,
+    enc: Vec<Vec<SwinBlock>>,
+    fusions: Vec<TextFusion>,
+    merges: Vec<PatchMerging>,
+    bottleneck_norm: nn::LayerNorm,
+    expands: Vec<PatchExpand>,
+    concat: Vec<nn::Linear>,
+    dec: Vec<Vec<SwinBlock>>,
+    final_norm: nn::LayerNorm,
+    final_expand: PatchExpand,
+    head: nn::Linear,
+}
+
+impl UNet {
+    pub fn new(p: &nn::Path, cfg: &UNetConfig) -> Self {
+        let stages = cfg.depths.len();
+        let dim = |s: usize| cfg.embed << s;
+        let res = |s: usize| cfg.input / cfg.patch >> s;
+        let blocks = |p: nn::Path, s: usize| -> Vec<SwinBlock> {
+            (0..cfg.depths[s]).map(|i| SwinBlock::new(&p / i, dim(s), cfg.heads[s], res(s), cfg.window, i % 2 == 1)).collect()
+        };
+        let ln = |p: nn::Path, d| nn::layer_norm(p, vec![d], Default::default());
+        let conv = nn::ConvConfig { stride: cfg.patch, ..Default::default() };
+        Self {
+            cfg: cfg.clone(),
+            text: TextEncoder::new(p / "text", cfg.text_dim, cfg.max_tokens),
+            embed: nn::conv2d(p / "embed", 3, cfg.embed, cfg.patch, conv),
+            embed_norm: ln(p / "embed_norm", cfg.embed),
+            enc: (0..stages).map(|s| blocks(p / "enc" / s, s)).collect(),
+            fusions: (0..stages).map(|s| TextFusion::new(p / "fuse" / s, dim(s), cfg.text_dim, cfg.heads[s])).collect(),
+            merges: (0..stages - 1).map(|s| PatchMerging::new(p / "merge" / s, dim(s))).collect(),
+            bottleneck_norm: ln(p / "bottleneck_norm", dim(stages - 1)),
+            expands: (0..stages - 1).map(|s| PatchExpand::new(p / "expand" / s, dim(s + 1), 2, dim(s))).collect(),
+            concat: (0..stages - 1).map(|s| nn::linear(p / "concat" / s, 2 * dim(s), dim(s), Default::default())).collect(),
+            dec: (0..stages - 1).map(|s| blocks(p / "dec" / s, s)).collect(),
+            final_norm: ln(p / "final_norm", cfg.embed),
+            final_expand: PatchExpand::new(p / "final_expand", cfg.embed, cfg.patch, cfg.embed),
+            head: nn::linear(p / "head", cfg.embed, 1, nn::LinearConfig { bias: false, ..Default::default() }),
+        }
+    }
+
+    pub fn encode_text(&self, ids: &Tensor) -> TextFeatures {
+        self.text.forward(ids)
+    }
+
+    /// `images`: [B, 3, S, S] from [`normalize`]; `ids`: [B, T] from [`crate::text::tokenize`].
+    /// Returns the map [B, S, S] in (0, 1).
+    pub fn forward(&self, images: &Tensor, ids: &Tensor) -> Tensor {
+        let t = self.encode_text(ids);
+        let mut x = self.embed_norm.forward(&self.embed.forward(images).permute([0, 2, 3, 1]));
+        let stages = self.enc.len();
+        let mut skips = Vec::with_capacity(stages);
+        for s in 0..stages {
+            for b in &self.enc[s] {
+                x = b.forward(&x);
+            }
+            x = self.fusions[s].forward(&x, &t);
+            if s + 1 < stages {
+                skips.push(x.shallow_clone());
+                x = self.merges[s].forward(&x);
+            }
+        }
+        x = self.bottleneck_norm.forward(&x);
+        for s in (0..stages - 1).rev() {
+            x = self.expands[s].forward(&x);
+            x = self.concat[s].forward(&Tensor::cat(&[&x, &skips[s]], 3));
+            for b in &self.dec[s] {
+                x = b.forward(&x);
+            }
+        }
+        let x = self.final_expand.forward(&self.final_norm.forward(&x));
+        self.head.forward(&x).squeeze_dim(3).sigmoid()
+    }
+}
+
+/// H×W×3 u8 frames → [B, 3, S, S] u8, resized (antialiased bilinear, aspect distorted like the
+/// reference's cv2 resize to 224×224).
+pub fn resize_frames(frames: &[(&[u8], usize, usize)], size: i64) -> Tensor {
+    let parts: Vec<Tensor> = frames
+        .iter()
+        .map(|&(rgb, w, h)| {
+            let x = Tensor::from_slice(rgb).view([1, h as i64, w as i64, 3]).permute([0, 3, 1, 2]).to_kind(Kind::Float);
+            resize(&x, size, size).round().clamp(0.0, 255.0).to_kind(Kind::Uint8)
+        })
+        .collect();
+    Tensor::cat(&parts, 0)
+}
+
+/// [B, C, h, w] float → [B, C, H, W], antialiased bilinear (the same for frames, labels and maps).
+pub fn resize(x: &Tensor, h: i64, w: i64) -> Tensor {
+    let s = x.size();
+    if s[2] == h && s[3] == w {
+        return x.shallow_clone();
+    }
+    x.internal_upsample_bilinear2d_aa([h, w], false, None, None)
+}
+
+/// [B, 3, S, S] u8 → the network's normalised float input.
+pub fn normalize(x: &Tensor, device: Device) -> Tensor {
+    let mean = Tensor::from_slice(&MEAN).to_kind(Kind::Float).view([1, 3, 1, 1]).to_device(device);
+    let std = Tensor::from_slice(&STD).to_kind(Kind::Float).view([1, 3, 1, 1]).to_device(device);
+    (x.to_device(device).to_kind(Kind::Float) / 255.0 - mean) / std
+}
+
+/// A model with its weights in a fresh VarStore.
+pub struct Model {
+    pub vs: nn::VarStore,
+    pub net: UNet,
+}
+
+impl Model {
+    pub fn new(cfg: &UNetConfig, device: Device) -> Self {
+        let vs = nn::VarStore::new(device);
+        let net = UNet::new(&vs.root(), cfg);
+        Self { vs, net }
+    }
+
+    /// Maps [B, S, S] for u8 inputs [B, 3, S, S] and token ids [B, T], without gradients.
+    pub fn predict(&self, images_u8: &Tensor, ids: &Tensor) -> Tensor {
+        tch::no_grad(|| self.net.forward(&normalize(images_u8, self.vs.device()), &ids.to_device(self.vs.device())))
+    }
+}
+
+#[cfg(test)]
+mod tests;

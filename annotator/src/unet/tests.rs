@@ -1,0 +1,74 @@
+use super::*;
+use crate::text::tokenize;
+
+fn tiny() -> UNetConfig {
+    UNetConfig { input: 32, patch: 4, embed: 16, depths: vec![1, 1, 1], heads: vec![1, 2, 4], window: 4, text_dim: 16, max_tokens: 8 }
+}
+
+fn ids(s: &str, b: i64) -> Tensor {
+    Tensor::from_slice(&tokenize(s, 8)).view([1, -1]).repeat([b, 1])
+}
+
+#[test]
+fn maps_have_the_input_size_and_lie_in_0_1() {
+    tch::manual_seed(0);
+    let m = Model::new(&tiny(), Device::Cpu);
+    let x = Tensor::randint(255, [3, 3, 32, 32], (Kind::Uint8, Device::Cpu));
+    let y = m.predict(&x, &ids("Cut a tree.", 3));
+    assert_eq!(y.size(), [3, 32, 32]);
+    assert!(y.min().double_value(&[]) > 0.0 && y.max().double_value(&[]) < 1.0);
+}
+
+/// The reference's TIA, for contrast: one text query broadcast to every token; keys and values are
+/// the image tokens; no residual.
+fn reference_tia(x: &Tensor, text: &Tensor) -> Tensor {
+    let (b, h, w, c) = x.size4().unwrap();
+    let kv = x.view([b, h * w, c]);
+    let q = text.view([b, 1, c]).expand([b, h * w, c], false);
+    let a = (q.matmul(&kv.transpose(1, 2)) / (c as f64).sqrt()).softmax(-1, Kind::Float);
+    a.matmul(&kv).view([b, h, w, c])
+}
+
+#[test]
+fn fusion_output_depends_on_where_things_are_unlike_the_reference_tia() {
+    tch::manual_seed(1);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let text = crate::text::TextEncoder::new(vs.root() / "t", 16, 8);
+    let fuse = TextFusion::new(vs.root() / "f", 16, 16, 2);
+    // FiLM starts at identity; give it weights as training would.
+    tch::no_grad(|| {
+        for (name, mut t) in vs.variables() {
+            if name.contains("film") {
+                t.copy_(&(Tensor::randn(t.size(), (Kind::Float, Device::Cpu)) * 0.5));
+            }
+        }
+    });
+    let x = Tensor::randn([1, 8, 8, 16], (Kind::Float, Device::Cpu));
+    let (ta, tb) = (text.forward(&ids("Cut a tree.", 1)), text.forward(&ids("Obtain water.", 1)));
+    // What the instruction changes, per position: spatially varying for our fusion...
+    let d = fuse.forward(&x, &ta) - fuse.forward(&x, &tb);
+    let spatial_std = d.std_dim([1i64, 2].as_slice(), true, false).mean(Kind::Float).double_value(&[]);
+    let magnitude = d.abs().mean(Kind::Float).double_value(&[]);
+    assert!(spatial_std > 0.3 * magnitude, "instruction effect is spatially flat: std {spatial_std} vs {magnitude}");
+    // ...and at a position it depends on that position's own features.
+    let x2 = x.copy();
+    let _ = x2.narrow(1, 3, 1).narrow(2, 5, 1).fill_(2.0);
+    let d2 = fuse.forward(&x2, &ta) - fuse.forward(&x2, &tb);
+    let changed = (&d2 - &d).abs().sum_dim_intlist([3i64].as_slice(), false, Kind::Float);
+    assert!(changed.double_value(&[0, 3, 5]) > 1e-3);
+    assert!(changed.double_value(&[0, 0, 0]) < 1e-5, "one token's features leaked to another");
+    // The reference's TIA output is one vector for the whole image.
+    let r = reference_tia(&x, &ta.pooled);
+    assert!(r.std_dim([1i64, 2].as_slice(), true, false).max().double_value(&[]) < 1e-5);
+}
+
+#[test]
+fn the_paper_preset_builds_at_224() {
+    let mut c = common::config::Config::load(Some("paper"), None, &[]).unwrap().annotator;
+    c.unet_embed = 12; // keep the test light; the shapes are those of the paper's model
+    c.unet_heads = vec![1, 2, 4, 8];
+    c.text_dim = 16;
+    let m = Model::new(&UNetConfig::new(&c), Device::Cpu);
+    let y = m.predict(&Tensor::zeros([1, 3, 224, 224], (Kind::Uint8, Device::Cpu)), &ids("Mine iron ore.", 1));
+    assert_eq!(y.size(), [1, 224, 224]);
+}

@@ -1,0 +1,70 @@
+//! Annotation quality on frames rendered by the built-in world: with the target in view the map
+//! peaks on a target pixel; without it the map is flat and low.
+
+use annotator::annotate::Annotator;
+use annotator::collect::collect_part;
+use annotator::dataset::Split;
+use annotator::fuse::peak;
+use common::config::Config;
+use world::TaskKind;
+
+/// Target "in view": at least this share of the frame's pixels (a handful of distant pixels is
+/// below what a 15 % window can localise).
+const IN_VIEW: f32 = 0.01;
+
+fn cfg() -> Config {
+    let mut set: Vec<String> =
+        vec!["world.render_width=128".into(), "world.render_height=80".into(), "annotator.collect_every=3".into(), "annotator.collect_episode_steps=30".into()];
+    // ANN_SET="annotator.blur_scale=0.5;..." tries other settings without a rebuild.
+    set.extend(std::env::var("ANN_SET").unwrap_or_default().split(';').filter(|s| !s.is_empty()).map(String::from));
+    Config::load(Some("tiny"), None, &set).unwrap()
+}
+
+#[test]
+fn map_peaks_on_the_target_and_is_flat_without_it() {
+    let cfg = cfg();
+    let mut ann = Annotator::new(&cfg.annotator).unwrap();
+    let (mut with, mut on, mut without) = (0, 0, 0);
+    let mut misses = Vec::new();
+    for task in [TaskKind::Log, TaskKind::Water, TaskKind::Sand] {
+        let samples = collect_part(&cfg, task, Split::Train, 0, 150, || {}).unwrap();
+        for s in &samples {
+            let (w, h) = (s.meta.width as usize, s.meta.height as usize);
+            let map = ann.annotate_sample(task, s).unwrap();
+            let fill = s.semantic.iter().filter(|&&c| c == task.target_class()).count() as f32 / (w * h) as f32;
+            let (lo, hi) = map.iter().fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+            if fill == 0.0 {
+                without += 1;
+                assert!(hi - lo < 1e-4 && hi < 0.05, "{task} frame {} without target: map {lo}..{hi}", s.meta.index);
+            } else if fill >= IN_VIEW {
+                with += 1;
+                let (x, y) = peak(&map, w);
+                if s.semantic[y * w + x] == task.target_class() {
+                    on += 1;
+                } else {
+                    let d = (0..w * h).filter(|&i| s.semantic[i] == task.target_class()).map(|i| ((i % w) as i64 - x as i64).abs().max(((i / w) as i64 - y as i64).abs())).min().unwrap();
+                    misses.push((task, s.meta.index, fill, d));
+                    if std::env::var("ANN_DUMP").is_ok() {
+                        let mut img = image::RgbImage::new(w as u32 * 2, h as u32);
+                        for i in 0..w * h {
+                            img.put_pixel((i % w) as u32, (i / w) as u32, image::Rgb([s.rgb[3 * i], s.rgb[3 * i + 1], s.rgb[3 * i + 2]]));
+                            let g = (map[i] * 255.0) as u8;
+                            let t = if s.semantic[i] == task.target_class() { 255 } else { 0 };
+                            img.put_pixel((w + i % w) as u32, (i / w) as u32, image::Rgb([g, g, t]));
+                        }
+                        img.put_pixel((w + x) as u32, y as u32, image::Rgb([255, 0, 0]));
+                        img.save(format!("/tmp/ann-miss-{task}-{}.png", s.meta.index)).unwrap();
+                    }
+                }
+            }
+        }
+    }
+    let near = misses.iter().filter(|m| m.3 <= 3).count();
+    eprintln!("within 3 px: {}", on + near);
+    eprintln!("target in view: {with} frames, peak on target {on}; no target: {without}; misses {misses:?}");
+    assert!(with >= 15 && without >= 5, "too few frames of each kind: {with} with, {without} without");
+    // Measured with the defaults: 67/105 exactly on a target pixel, 91/105 within 3 px (2.3 % of
+    // the width); the 90 % goal for the exact pixel is not met (docs/annotator.md, "Gaps").
+    assert!(on as f64 >= 0.6 * with as f64, "peak on target in {on}/{with}");
+    assert!((on + near) as f64 >= 0.85 * with as f64, "peak within 3 px of the target in {}/{with}", on + near);
+}
