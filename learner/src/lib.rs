@@ -4,6 +4,7 @@
 mod checkpoint;
 mod cli;
 mod ingest;
+mod plots;
 mod run;
 mod status;
 mod train;

@@ -131,6 +131,7 @@ impl Trainer {
     }
 
     fn checkpoint(&self, agent: &Agent) -> Result<()> {
+        crate::plots::draw(&self.cfg.run.dir);
         let c = &self.shared.counters;
         checkpoint::save(&self.checkpoint_dir, agent, c.env_steps.load(Ordering::Relaxed))
             .with_context(|| format!("cannot save a checkpoint in {}", self.checkpoint_dir.display()))

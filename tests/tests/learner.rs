@@ -66,4 +66,6 @@ fn killed_learner_resumes_from_its_checkpoint() {
     .unwrap_or_else(|e| panic!("{e}\n{}", run.log("learner")));
     run.stop("actor-0", T).unwrap();
     run.stop("learner", T).unwrap();
+    let png = image::open(run.path().join("plots/world_model.png")).expect("the learner draws its curves");
+    assert_eq!((png.width(), png.height()), (1024, 640));
 }
