@@ -19,6 +19,12 @@ pub trait Environment {
     fn step(&mut self, action: u32) -> Result<StepResult>;
     /// o_t, 64×64×3 RGB.
     fn obs(&self) -> &[u8];
+    /// The frame at render resolution (RGB, width, height): what the annotator maps.
+    fn frame(&self) -> (&[u8], usize, usize);
+    /// The task's max steps (Δ′ of a pair that never resolves).
+    fn max_steps(&self) -> u32;
+    /// The task's index in the world's task table (the instruction the annotator scores against).
+    fn task_index(&self) -> u32;
     fn num_actions(&self) -> u32;
 }
 
@@ -66,5 +72,15 @@ impl Environment for WorldEnv {
     }
     fn num_actions(&self) -> u32 {
         world::NUM_ACTIONS as u32
+    }
+    fn frame(&self) -> (&[u8], usize, usize) {
+        let f = &self.env.obs().frame;
+        (&f.rgb, f.width, f.height)
+    }
+    fn max_steps(&self) -> u32 {
+        self.env.max_steps()
+    }
+    fn task_index(&self) -> u32 {
+        world::TaskKind::ALL.iter().position(|t| *t == self.env.task()).unwrap_or(0) as u32
     }
 }

@@ -5,6 +5,7 @@ pub mod affordance;
 mod cli;
 mod env;
 mod run;
+pub mod shaping;
 
 pub use cli::Cli;
 pub use env::{Environment, StepResult, WorldEnv};

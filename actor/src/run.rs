@@ -2,6 +2,7 @@
 
 use crate::cli::Cli;
 use crate::env::{Environment, WorldEnv};
+use crate::shaping::Shaping;
 use anyhow::{Context, Result};
 use common::service::Services;
 use common::shutdown::Shutdown;
@@ -24,6 +25,13 @@ pub fn run(cli: Cli) -> Result<()> {
     let mut sender = services.tuple_sender(cli.id, incarnation, shutdown.clone())?;
     let mut weights = services.weights_subscriber()?;
     let mut env = WorldEnv::new(&cfg.world)?;
+    let mut shaping = if cfg.actor.use_annotator {
+        let client = services.affordance_client(cli.id, env.task_index())?;
+        let state = cfg.run.dir.join("state").join(format!("actor-{}.json", cli.id));
+        Some(Shaping::new(client, state, cfg.behaviour.gamma))
+    } else {
+        None
+    };
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.run.seed ^ (u64::from(cli.id) << 32) ^ incarnation);
     let mut stats = ActorStats { actor: cli.id, incarnation, ..Default::default() };
     tracing::info!(actor = cli.id, task = %cfg.world.task, prefix = services.prefix(), "actor started");
@@ -40,20 +48,54 @@ pub fn run(cli: Cli) -> Result<()> {
         let mut step_flags = flags::IS_FIRST;
         let mut reward = 0.0;
         loop {
-            let obs = env.obs();
             let is_last = step_flags & flags::IS_LAST != 0;
-            if let Some(p) = fake.due_patch(key.step, is_last) {
-                sender.send(&p)?;
-            }
-            let zoom = !is_last && fake.attach_at(key.step);
+            // M_t, the intrinsic reward and the jump decision come from the annotator's map.
+            let maps = match shaping.as_mut() {
+                Some(sh) => {
+                    let (rgb, w, h) = env.frame();
+                    let m = match sh.step(rgb, w, h, &shutdown) {
+                        Ok(m) => m,
+                        Err(_) if shutdown.requested() => break 'episodes,
+                        Err(e) => return Err(e),
+                    };
+                    let mut done = sh.resolve(key.step, m.score, reward + m.intrinsic);
+                    if is_last {
+                        done.extend(sh.give_up(env.max_steps()));
+                    }
+                    for r in done {
+                        sender.send(&LabelPatch {
+                            key: StepKey { step: r.step, ..key },
+                            delta: r.delta as f32,
+                            g: r.g as f32,
+                            flags: if r.resolved { flags::IS_CALCULATED } else { flags::UNRESOLVED },
+                            _pad: 0,
+                        })?;
+                    }
+                    Some(m)
+                }
+                None => {
+                    if let Some(p) = fake.due_patch(key.step, is_last) {
+                        sender.send(&p)?;
+                    }
+                    None
+                }
+            };
+            let real_zoom = maps.as_ref().is_some_and(|m| m.zoomed.is_some()) && !is_last;
+            let zoom = real_zoom || (maps.is_none() && !is_last && fake.attach_at(key.step));
+            let obs = env.obs();
             let sent = sender.send_with(|t: &mut ShortTuple| {
                 t.key = key;
                 t.obs.copy_from_slice(obs);
                 t.action = prev_action;
-                t.flags = step_flags | if zoom { flags::IS_ZOOMED } else { 0 };
+                t.flags = step_flags | if zoom { flags::IS_ZOOMED | flags::JUMP } else { 0 };
                 t.reward = reward;
                 t.delta = 1.0;
                 t.g = reward;
+                if let Some(m) = &maps {
+                    t.affordance.copy_from_slice(&m.map);
+                    t.intrinsic = m.intrinsic;
+                    t.score = m.score;
+                }
             });
             if let Err(e) = sent {
                 if shutdown.requested() {
@@ -61,10 +103,28 @@ pub fn run(cli: Cli) -> Result<()> {
                 }
                 return Err(e);
             }
-            if zoom {
+            if real_zoom {
+                let z = maps.as_ref().and_then(|m| m.zoomed.as_ref()).expect("zoomed");
+                sender.send_with(|t: &mut LongTuple| {
+                    t.key = key;
+                    t.obs.copy_from_slice(&z.obs);
+                    t.affordance.copy_from_slice(&z.map);
+                    t.action = JUMP_ACTION;
+                    // r′ is the env reward of step t (reference `reward_on_zoomed`).
+                    t.reward = reward;
+                    t.intrinsic = z.intrinsic;
+                    t.score = z.score;
+                    t.delta = env.max_steps() as f32;
+                })?;
+                stats.long_tuples += 1;
+                if let Some(sh) = shaping.as_mut() {
+                    sh.add_pair(key.step, z.score);
+                }
+            } else if zoom {
                 let long = fake.make_long(key, obs, reward);
                 sender.send(&long)?;
             }
+            stats.jump_steps += u64::from(zoom);
             if is_last || shutdown.requested() {
                 break;
             }
@@ -90,6 +150,10 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             if last_stats.elapsed() >= STATS_PERIOD {
                 services.maybe_cleanup();
+                if let Some(sh) = &shaping {
+                    sh.save()?;
+                    stats.jump_threshold = sh.state.threshold.threshold();
+                }
                 refresh(&mut stats, &sender, started);
                 write_json(&stats_file, &stats).with_context(|| format!("cannot write {}", stats_file.display()))?;
                 last_stats = Instant::now();
@@ -105,6 +169,9 @@ pub fn run(cli: Cli) -> Result<()> {
         }
     }
     refresh(&mut stats, &sender, started);
+    if let Some(sh) = &shaping {
+        sh.save()?;
+    }
     write_json(&stats_file, &stats)?;
     tracing::info!(actor = cli.id, steps = stats.env_steps, sent_short = stats.sent_short, "actor stopped");
     Ok(())

@@ -17,16 +17,7 @@ use std::time::{Duration, Instant, SystemTime};
 use tch::{Kind, Tensor};
 use world::TaskKind;
 
-/// `AffordanceResponse::error` codes.
-pub const OK: u32 = 0;
-/// No trained U-Net for this task (yet).
-pub const NOT_READY: u32 = 1;
-/// `task` is not an index of the world's task table.
-pub const BAD_TASK: u32 = 2;
-/// `width`/`height` are zero or the frame is larger than the request can carry.
-pub const BAD_SIZE: u32 = 3;
-/// The forward pass failed (logged).
-pub const FAILED: u32 = 4;
+pub use common::service::affordance_error::{BAD_SIZE, BAD_TASK, FAILED, NOT_READY, OK};
 
 /// One frame to map.
 pub struct MapRequest<'a> {

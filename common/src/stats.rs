@@ -19,6 +19,11 @@ pub struct ActorStats {
     pub send_retries: u64,
     pub weights_version: u64,
     pub steps_per_sec: f64,
+    /// Steps with a jump flag (a long-term tuple attached), and real long-term tuples sent.
+    pub jump_steps: u64,
+    pub long_tuples: u64,
+    /// The dynamic threshold P_thresh now.
+    pub jump_threshold: f64,
 }
 
 /// What the learner got from one actor incarnation.

@@ -41,7 +41,8 @@ impl Run {
             prefix,
             preset: "tiny".into(),
             actors,
-            extra: Vec::new(),
+            // Most tests run without an annotator; those that start one remove this.
+            extra: vec!["actor.use_annotator=false".into()],
             children: Vec::new(),
         }
     }

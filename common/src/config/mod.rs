@@ -72,6 +72,8 @@ pub struct ActorConfig {
     pub count: usize,
     /// Environments stepped by one actor process.
     pub envs_per_actor: usize,
+    /// Ask the annotator for affordance maps (false: zero maps, no annotator needed).
+    pub use_annotator: bool,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -199,7 +201,7 @@ impl Default for Config {
                 render_height: 160,
                 fov_deg: 70.0,
             },
-            actor: ActorConfig { count: 1, envs_per_actor: 1 },
+            actor: ActorConfig { count: 1, envs_per_actor: 1, use_annotator: true },
             transport: TransportConfig {
                 prefix: String::new(),
                 subscriber_buffer: 256,

@@ -14,7 +14,7 @@ mod shm;
 mod tuples;
 mod weights;
 
-pub use affordance::{AffordanceRequest, AffordanceResponse, MAX_FRAME_BYTES, MAX_MAP_BYTES};
+pub use affordance::{affordance_error, AffordanceClient, AffordanceRequest, AffordanceResponse, MapReply, MAX_FRAME_BYTES, MAX_MAP_BYTES};
 pub use shm::{check_shm, shm_required_bytes};
 pub use tuples::{idle, SendStats, TupleReceiver, TupleSender};
 pub use weights::{WeightsHeader, WeightsPublisher, WeightsSubscriber};
