@@ -4,6 +4,7 @@
 pub mod affordance;
 mod cli;
 mod env;
+mod policy;
 mod run;
 pub mod shaping;
 

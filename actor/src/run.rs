@@ -2,12 +2,13 @@
 
 use crate::cli::Cli;
 use crate::env::{Environment, WorldEnv};
+use crate::policy::Acting;
 use crate::shaping::Shaping;
 use anyhow::{Context, Result};
 use common::service::Services;
 use common::shutdown::Shutdown;
 use common::stats::{write_json, ActorStats};
-use common::tuple::{flags, LabelPatch, LongTuple, ShortTuple, StepKey, JUMP_ACTION, NO_ACTION, OBS_H, OBS_W};
+use common::tuple::{flags, LabelPatch, LongTuple, ShortTuple, StepKey, JUMP_ACTION, MAP_BYTES, NO_ACTION, OBS_H, OBS_W};
 use rand::{Rng, SeedableRng};
 use std::time::{Duration, Instant};
 
@@ -33,6 +34,9 @@ pub fn run(cli: Cli) -> Result<()> {
         None
     };
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.run.seed ^ (u64::from(cli.id) << 32) ^ incarnation);
+    let mut acting = Acting::new(&cfg);
+    // The reference's prefill: uniform random actions for the first prefill steps (shared out).
+    let prefill = cfg.learner.prefill_steps / cfg.actor.count as u64;
     let mut stats = ActorStats { actor: cli.id, incarnation, ..Default::default() };
     tracing::info!(actor = cli.id, task = %cfg.world.task, prefix = services.prefix(), "actor started");
 
@@ -128,7 +132,14 @@ pub fn run(cli: Cli) -> Result<()> {
             if is_last || shutdown.requested() {
                 break;
             }
-            let action = rng.random_range(0..env.num_actions());
+            let action = if acting.ready() && stats.env_steps >= prefill {
+                let map = maps.as_ref().map_or(&[0u8; MAP_BYTES][..], |m| &m.map[..]);
+                let prev = (prev_action != NO_ACTION).then_some(prev_action);
+                stats.policy_steps += 1;
+                acting.act(env.obs(), map, reward, prev)?
+            } else {
+                rng.random_range(0..env.num_actions())
+            };
             let out = env.step(action).with_context(|| format!("env step {} of actor {}", key.step, cli.id))?;
             stats.env_steps += 1;
             key.step += 1;
@@ -145,8 +156,11 @@ pub fn run(cli: Cli) -> Result<()> {
                 step_flags |= flags::SUCCESS;
                 stats.successes += 1;
             }
-            if let Some((v, _blob)) = weights.poll()? {
-                stats.weights_version = v;
+            if let Some((v, blob)) = weights.poll()? {
+                match acting.load(v, &blob) {
+                    Ok(()) => stats.weights_version = v,
+                    Err(e) => tracing::warn!(version = v, "refused a weights blob: {e:#}"),
+                }
             }
             if last_stats.elapsed() >= STATS_PERIOD {
                 services.maybe_cleanup();

@@ -22,6 +22,8 @@ pub struct ActorStats {
     /// Steps with a jump flag (a long-term tuple attached), and real long-term tuples sent.
     pub jump_steps: u64,
     pub long_tuples: u64,
+    /// Actions taken by the learned policy (the rest were the random prefill).
+    pub policy_steps: u64,
     /// The dynamic threshold P_thresh now.
     pub jump_threshold: f64,
 }

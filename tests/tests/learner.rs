@@ -11,6 +11,7 @@ fn learner_stats(run: &Run) -> Option<LearnerStats> {
     read_json(&run.stats_path("learner")).ok()
 }
 
+/// ... and the actors act with them once their share of the prefill is done.
 #[test]
 fn trains_and_broadcasts_weights_to_actors() {
     let mut run = Run::new("train", 2);
@@ -20,7 +21,7 @@ fn trains_and_broadcasts_weights_to_actors() {
     wait_for("updates and a weights version reaching both actors", T, || {
         let l = learner_stats(&run)?;
         let a: Vec<ActorStats> = (0..2).filter_map(|k| read_json(&run.stats_path(&format!("actor-{k}"))).ok()).collect();
-        (l.updates >= 4 && a.len() == 2 && a.iter().all(|a| a.weights_version >= 2)).then_some(())
+        (l.updates >= 4 && a.len() == 2 && a.iter().all(|a| a.weights_version >= 2 && a.policy_steps > 0)).then_some(())
     })
     .unwrap_or_else(|e| panic!("{e}\n{}", run.log("learner")));
     let metrics = std::fs::read_to_string(run.path().join("metrics/metrics.jsonl")).unwrap();
