@@ -17,104 +17,78 @@ use tch::{nn::VarStore, Device, Kind, Tensor};
 /// Which parts of the world model the actors need (besides the actor head).
 const POLICY_PREFIXES: [&str; 2] = ["enc.", "rssm."];
 
-/// One update's figures, as plain numbers (names follow the loss terms).
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
-pub struct Metrics {
-    pub model_loss: f64,
-    pub image_loss: f64,
-    pub map_loss: f64,
-    pub reward_loss: f64,
-    pub intrinsic_loss: f64,
-    pub end_loss: f64,
-    pub jump_loss: f64,
-    pub kl_dyn: f64,
-    pub kl_rep: f64,
-    pub long_loss: f64,
-    pub delta_loss: f64,
-    pub g_loss: f64,
-    /// Mean |Δ̂′ − Δ′| over the calculated long-term pairs of the batch.
-    pub delta_abs_err: f64,
-    pub model_grad_norm: f64,
-    pub actor_loss: f64,
-    pub critic_loss: f64,
-    pub actor_entropy: f64,
-    pub return_mean: f64,
-    pub value_mean: f64,
-    pub return_scale: f64,
-    pub imag_reward_mean: f64,
-    /// Fraction of imagined transitions that were long-term.
-    pub jump_rate: f64,
-    pub imag_delta_mean: f64,
-    pub actor_grad_norm: f64,
-    pub critic_grad_norm: f64,
-    pub n_long: f64,
+/// Defines `Metrics` from one list of names, in the order `Agent::update` stacks the values
+/// (world-model terms, model grad norm, behaviour terms, n_long), so the struct, its decoding and
+/// its named view cannot drift apart.
+macro_rules! metrics {
+    ($($name:ident),* $(,)?) => {
+        /// One update's figures, as plain numbers (names follow the loss terms).
+        #[derive(Clone, Debug, Default, Serialize, PartialEq)]
+        pub struct Metrics {
+            $(pub $name: f64,)*
+        }
+
+        impl Metrics {
+            const NAMES: &'static [&'static str] = &[$(stringify!($name)),*];
+
+            fn from_values(v: &[f64]) -> Self {
+                let mut it = v.iter().copied();
+                Self { $($name: it.next().expect("one value per metric"),)* }
+            }
+
+            /// Every value with its name, for the metrics log.
+            pub fn named(&self) -> Vec<(&'static str, f64)> {
+                vec![$((stringify!($name), self.$name)),*]
+            }
+        }
+    };
 }
 
-impl Metrics {
-    /// Every value with its name, for the metrics log.
-    pub fn named(&self) -> Vec<(&'static str, f64)> {
-        vec![
-            ("model_loss", self.model_loss),
-            ("image_loss", self.image_loss),
-            ("map_loss", self.map_loss),
-            ("reward_loss", self.reward_loss),
-            ("intrinsic_loss", self.intrinsic_loss),
-            ("end_loss", self.end_loss),
-            ("jump_loss", self.jump_loss),
-            ("kl_dyn", self.kl_dyn),
-            ("kl_rep", self.kl_rep),
-            ("long_loss", self.long_loss),
-            ("delta_loss", self.delta_loss),
-            ("g_loss", self.g_loss),
-            ("delta_abs_err", self.delta_abs_err),
-            ("model_grad_norm", self.model_grad_norm),
-            ("actor_loss", self.actor_loss),
-            ("critic_loss", self.critic_loss),
-            ("actor_entropy", self.actor_entropy),
-            ("return_mean", self.return_mean),
-            ("value_mean", self.value_mean),
-            ("return_scale", self.return_scale),
-            ("imag_reward_mean", self.imag_reward_mean),
-            ("jump_rate", self.jump_rate),
-            ("imag_delta_mean", self.imag_delta_mean),
-            ("actor_grad_norm", self.actor_grad_norm),
-            ("critic_grad_norm", self.critic_grad_norm),
-            ("n_long", self.n_long),
-        ]
-    }
-    fn from_values(v: &[f64]) -> Self {
-        let f = |i: usize| v[i];
-        let w = WM_TERMS.len();
-        Self {
-            model_loss: f(0),
-            image_loss: f(1),
-            map_loss: f(2),
-            reward_loss: f(3),
-            intrinsic_loss: f(4),
-            end_loss: f(5),
-            jump_loss: f(6),
-            kl_dyn: f(7),
-            kl_rep: f(8),
-            long_loss: f(9),
-            delta_loss: f(10),
-            g_loss: f(11),
-            delta_abs_err: f(12),
-            model_grad_norm: f(w),
-            actor_loss: f(w + 1),
-            critic_loss: f(w + 2),
-            actor_entropy: f(w + 3),
-            return_mean: f(w + 4),
-            value_mean: f(w + 5),
-            return_scale: f(w + 6),
-            imag_reward_mean: f(w + 7),
-            jump_rate: f(w + 8),
-            imag_delta_mean: f(w + 9),
-            actor_grad_norm: f(w + 10),
-            critic_grad_norm: f(w + 11),
-            n_long: f(w + 12),
+metrics!(
+    model_loss,
+    image_loss,
+    map_loss,
+    reward_loss,
+    intrinsic_loss,
+    end_loss,
+    jump_loss,
+    kl_dyn,
+    kl_rep,
+    long_loss,
+    delta_loss,
+    g_loss,
+    // Mean |Δ̂′ − Δ′| over the calculated long-term pairs of the batch.
+    delta_abs_err,
+    model_grad_norm,
+    actor_loss,
+    critic_loss,
+    actor_entropy,
+    return_mean,
+    value_mean,
+    return_scale,
+    imag_reward_mean,
+    // Fraction of imagined transitions that were long-term.
+    jump_rate,
+    imag_delta_mean,
+    actor_grad_norm,
+    critic_grad_norm,
+    n_long,
+);
+
+// The world-model terms lead the stacked values, in WM_TERMS order.
+const _: () = {
+    let mut i = 0;
+    while i < WM_TERMS.len() {
+        let (a, b) = (WM_TERMS[i].as_bytes(), Metrics::NAMES[i].as_bytes());
+        assert!(a.len() == b.len());
+        let mut k = 0;
+        while k < a.len() {
+            assert!(a[k] == b[k]);
+            k += 1;
         }
+        i += 1;
     }
-}
+};
 
 const _: () = assert!(WM_TERMS.len() + 1 + BEH_TERMS.len() + 1 == 26);
 
