@@ -15,7 +15,7 @@ pub struct Cli {
     /// Where to write this actor's counters as JSON (default: <run dir>/stats/actor-<id>.json).
     #[arg(long)]
     pub stats_file: Option<PathBuf>,
-    /// Test hook until the affordance-driven actor lands: attach a centre-zoom long-term tuple every
+    /// Test hook, only with `actor.use_annotator=false`: attach a centre-zoom long-term tuple every
     /// K steps and resolve its Δ′/G′ by a patch K/2 steps later (0 = off).
     #[arg(long, default_value_t = 0)]
     pub fake_long_every: u32,

@@ -17,10 +17,16 @@ pub trait Environment {
     /// Start an episode in the world made from `seed`; the agent observation is then in `obs()`.
     fn reset(&mut self, seed: u64) -> Result<()>;
     fn step(&mut self, action: u32) -> Result<StepResult>;
+    /// A step in the same world after done (`actor.extend_past_done`); reward 0, `done` stays set.
+    fn step_past_done(&mut self, action: u32) -> Result<StepResult>;
     /// o_t, 64×64×3 RGB.
     fn obs(&self) -> &[u8];
     /// The frame at render resolution (RGB, width, height): what the annotator maps.
     fn frame(&self) -> (&[u8], usize, usize);
+    /// The frame's semantic classes (H×W at render resolution), read only by the r_clip stand-in.
+    fn semantic(&self) -> &[u8];
+    /// The semantic class of the task's target.
+    fn target_class(&self) -> u8;
     /// The task's max steps (Δ′ of a pair that never resolves).
     fn max_steps(&self) -> u32;
     /// The task's index in the world's task table (the instruction the annotator scores against).
@@ -64,8 +70,16 @@ impl Environment for WorldEnv {
         Ok(())
     }
     fn step(&mut self, action: u32) -> Result<StepResult> {
-        let out = self.env.step(action as usize)?;
-        Ok(StepResult { reward: out.reward, done: out.done, terminal: out.info.death, success: out.info.success })
+        Ok(result(self.env.step(action as usize)?))
+    }
+    fn step_past_done(&mut self, action: u32) -> Result<StepResult> {
+        Ok(result(self.env.step_past_done(action as usize)?))
+    }
+    fn semantic(&self) -> &[u8] {
+        &self.env.obs().frame.semantic
+    }
+    fn target_class(&self) -> u8 {
+        self.env.task().target_class()
     }
     fn obs(&self) -> &[u8] {
         &self.env.obs().obs
@@ -83,4 +97,8 @@ impl Environment for WorldEnv {
     fn task_index(&self) -> u32 {
         world::TaskKind::ALL.iter().position(|t| *t == self.env.task()).unwrap_or(0) as u32
     }
+}
+
+fn result(out: world::StepOut) -> StepResult {
+    StepResult { reward: out.reward, done: out.done, terminal: out.info.death, success: out.info.success }
 }

@@ -4,6 +4,8 @@
 pub mod affordance;
 mod cli;
 mod env;
+mod episode;
+mod fake_long;
 mod policy;
 mod run;
 pub mod shaping;

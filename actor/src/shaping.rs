@@ -1,9 +1,14 @@
-//! Per step, from the annotator's map of the frame: M_t at 64×64, the affordance-driven intrinsic
-//! reward, the jump flag and, when it is set, the long-term tuple's zoomed observation (paper
-//! §3.2.3, §3.3.1, Appendix C.1; reference §3.4, §5).
+//! Per step, from the annotator's map of the frame: M_t at 64×64, the composite reward's shaping
+//! part, the jump flag and, when it is set, the long-term tuple's zoomed observation (paper
+//! §3.2.3, §3.3.1, Appendix C.1; reference §3.4, §5). Which of the paper's and the reference's
+//! forms is used is the `[actor]` config.
 
-use crate::affordance::{intrinsic_reward, jump_probability, zoom_crop, zoom_image, Gaussian, GForm, JumpThreshold, Kurtosis, Map, PendingPairs, Resolution};
+use crate::affordance::{
+    intrinsic_reward, jump_probability, zoom_crop, zoom_image, ClipReward, GForm, Gaussian, JumpThreshold, Kurtosis, Map, PendingPairs,
+    Resolution, RewardForm, RewardGate, Welford,
+};
 use anyhow::Result;
+use common::config::{self, Config, ZoomRule};
 use common::service::{AffordanceClient, MapReply};
 use common::shutdown::Shutdown;
 use common::tuple::{MAP_BYTES, OBS_BYTES, OBS_H, OBS_W};
@@ -16,31 +21,54 @@ use std::path::PathBuf;
 #[derive(Default, Serialize, Deserialize)]
 pub struct Persisted {
     pub threshold: JumpThreshold,
+    /// Every real frame's affordance score: the 2σ margin of the reference's zoom rule.
+    #[serde(default)]
+    pub scores: Welford,
 }
 
 /// The long-term part of a step, when the jump flag is set.
 pub struct Zoomed {
     pub obs: Vec<u8>,
     pub map: Vec<u8>,
-    pub intrinsic: f32,
+    /// r′'s shaping part.
+    pub shaping: f32,
+    /// gauss(o′): the score a later real step must reach to resolve the pair.
     pub score: f32,
+    /// j′ = 1: the jump predictor's label (the reference also asks for a central blob).
+    pub jump: bool,
 }
 
 pub struct StepMaps {
     pub map: Vec<u8>,
-    pub intrinsic: f32,
+    /// The shaping part of r_t (r_clip + α·r_intr, or the reference's gated form).
+    pub shaping: f32,
+    /// gauss(M_t), the affordance score Δ′ resolution compares.
     pub score: f32,
+    pub clip: f32,
     pub p_jump: f64,
     pub zoomed: Option<Zoomed>,
 }
 
+/// The frame the shaping reads: RGB at render resolution and its semantic map (for r_clip only).
+pub struct Frame<'a> {
+    pub rgb: &'a [u8],
+    pub semantic: &'a [u8],
+    pub width: usize,
+    pub height: usize,
+}
+
 pub struct Shaping {
-    client: AffordanceClient,
+    client: Option<AffordanceClient>,
     gauss: Option<Gaussian>,
     pub state: Persisted,
     state_file: PathBuf,
     pending: PendingPairs,
-    alpha: f32,
+    gate: RewardGate,
+    clip: Option<ClipReward>,
+    target_class: u8,
+    kurtosis: Kurtosis,
+    zoom_rule: ZoomRule,
+    long_term: bool,
     pub ready: bool,
 }
 
@@ -53,10 +81,41 @@ fn to64_rgb(img: &RgbImage) -> Vec<u8> {
     imageops::resize(img, OBS_W as u32, OBS_H as u32, imageops::FilterType::Triangle).into_raw()
 }
 
+fn map_bytes(m: &Map) -> Vec<u8> {
+    m.data.iter().map(|v| (v * 255.0).round() as u8).collect()
+}
+
 impl Shaping {
-    pub fn new(client: AffordanceClient, state_file: PathBuf, gamma: f64) -> Self {
+    /// `client` is None when the actor runs without the annotator: zero maps, no jumps, r_clip only.
+    pub fn new(client: Option<AffordanceClient>, state_file: PathBuf, cfg: &Config, target_class: u8) -> Self {
         let state = std::fs::read(&state_file).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
-        Self { client, gauss: None, state, state_file, pending: PendingPairs::new(gamma, GForm::DiscountedSum), alpha: 1.0, ready: true }
+        let a = &cfg.actor;
+        let g_form = match a.g_form {
+            config::GForm::DiscountedSum => GForm::DiscountedSum,
+            config::GForm::ReferenceAverage => GForm::ReferenceAverage,
+        };
+        let form = match a.reward_form {
+            config::RewardForm::Paper => RewardForm::Paper { alpha: a.alpha },
+            config::RewardForm::Reference => RewardForm::Reference,
+        };
+        let kurtosis = match a.kurtosis {
+            config::KurtosisForm::Raw => Kurtosis::Raw,
+            config::KurtosisForm::Excess => Kurtosis::Excess,
+        };
+        Self {
+            client,
+            gauss: None,
+            state,
+            state_file,
+            pending: PendingPairs::new(cfg.behaviour.gamma, g_form),
+            gate: RewardGate::new(form),
+            clip: a.clip_reward.then(|| ClipReward::new(&cfg.annotator)),
+            target_class,
+            kurtosis,
+            zoom_rule: a.zoom_rule,
+            long_term: !cfg.model.no_long_term,
+            ready: true,
+        }
     }
 
     pub fn save(&self) -> Result<()> {
@@ -64,42 +123,81 @@ impl Shaping {
         Ok(())
     }
 
+    /// A new episode: the reward gates and the clip start afresh (pending pairs were settled).
+    pub fn reset(&mut self) {
+        self.gate.reset();
+        if let Some(c) = self.clip.as_mut() {
+            c.reset();
+        }
+        debug_assert!(self.pending.is_empty());
+    }
+
     fn map_of(&mut self, rgb: &[u8], w: usize, h: usize, stop: &Shutdown) -> Result<Option<Map>> {
-        Ok(match self.client.map(rgb, w, h, stop)? {
+        let Some(client) = self.client.as_mut() else { return Ok(None) };
+        Ok(match client.map(rgb, w, h, stop)? {
             MapReply::Map(m) => Some(Map::from_u8(w, h, &m)),
             MapReply::NotReady => None,
         })
     }
 
-    /// The maps and rewards of one frame (render resolution, RGB).
-    pub fn step(&mut self, rgb: &[u8], w: usize, h: usize, stop: &Shutdown) -> Result<StepMaps> {
-        let Some(m) = self.map_of(rgb, w, h, stop)? else {
-            if self.ready {
+    /// The maps and rewards of one real frame.
+    pub fn step(&mut self, f: &Frame, stop: &Shutdown) -> Result<StepMaps> {
+        let (w, h) = (f.width, f.height);
+        let clip = self.clip.as_mut().map_or(0.0, |c| c.step(f.semantic, self.target_class));
+        let Some(m) = self.map_of(f.rgb, w, h, stop)? else {
+            if self.ready && self.client.is_some() {
                 tracing::warn!("the annotator has no trained U-Net for this task: acting without affordance maps");
                 self.ready = false;
             }
-            return Ok(StepMaps { map: vec![0; MAP_BYTES], intrinsic: 0.0, score: 0.0, p_jump: 0.0, zoomed: None });
+            let shaping = self.gate.reward(clip, 0.0) as f32;
+            return Ok(StepMaps { map: vec![0; MAP_BYTES], shaping, score: 0.0, clip: clip as f32, p_jump: 0.0, zoomed: None });
         };
         self.ready = true;
         let g = self.gauss.get_or_insert_with(|| Gaussian::new(w, h)).clone();
-        let intr = intrinsic_reward(&m, &g, false) as f32;
-        let p_jump = jump_probability(&m, Kurtosis::Raw);
-        let bytes: Vec<u8> = m.data.iter().map(|v| (v * 255.0).round() as u8).collect();
-        let mut out = StepMaps { map: to64_gray(&bytes, w, h), intrinsic: self.alpha * intr, score: intr, p_jump, zoomed: None };
-        // The paper's plain rule: a long-term tuple whenever P_jump exceeds the dynamic threshold.
-        if self.state.threshold.observe(p_jump) {
-            if let Some(crop) = zoom_crop(&m, &g) {
-                let frame = RgbImage::from_raw(w as u32, h as u32, rgb.to_vec()).expect("frame size");
-                let z = zoom_image(&frame, &crop, w, h, w as u32, h as u32);
-                if let Some(mz) = self.map_of(z.as_raw(), w, h, stop)? {
-                    let zi = intrinsic_reward(&mz, &g, false) as f32;
-                    let zb: Vec<u8> = mz.data.iter().map(|v| (v * 255.0).round() as u8).collect();
-                    out.zoomed = Some(Zoomed { obs: to64_rgb(&z), map: to64_gray(&zb, w, h), intrinsic: self.alpha * zi, score: zi });
-                }
-            }
+        let score = intrinsic_reward(&m, &g, false);
+        let p_jump = jump_probability(&m, self.kurtosis);
+        let mut out = StepMaps {
+            map: to64_gray(&map_bytes(&m), w, h),
+            shaping: self.gate.reward(clip, score) as f32,
+            score: score as f32,
+            clip: clip as f32,
+            p_jump,
+            zoomed: None,
+        };
+        // The 2σ margin is over all past scores, this one included (reference §5.4).
+        self.state.scores.push(score);
+        if self.state.threshold.observe(p_jump) && self.long_term {
+            out.zoomed = self.zoom(f, &m, &g, score, stop)?;
         }
         debug_assert!(out.zoomed.as_ref().is_none_or(|z| z.obs.len() == OBS_BYTES));
         Ok(out)
+    }
+
+    /// o′ from o_t around its high-affordance region, M′ from the annotator, and whether it becomes
+    /// a long-term tuple under the configured rule.
+    fn zoom(&mut self, f: &Frame, m: &Map, g: &Gaussian, score: f64, stop: &Shutdown) -> Result<Option<Zoomed>> {
+        let (w, h) = (f.width, f.height);
+        let Some(crop) = zoom_crop(m, g) else { return Ok(None) };
+        let frame = RgbImage::from_raw(w as u32, h as u32, f.rgb.to_vec()).expect("frame size");
+        let z = zoom_image(&frame, &crop, w, h, w as u32, h as u32);
+        let Some(mz) = self.map_of(z.as_raw(), w, h, stop)? else { return Ok(None) };
+        let zscore = intrinsic_reward(&mz, g, false);
+        let jump = match self.zoom_rule {
+            ZoomRule::Paper => true,
+            ZoomRule::Reference => {
+                if zscore < score + 2.0 * self.state.scores.std() {
+                    return Ok(None);
+                }
+                crop.have_center
+            }
+        };
+        Ok(Some(Zoomed {
+            obs: to64_rgb(&z),
+            map: to64_gray(&map_bytes(&mz), w, h),
+            shaping: self.gate.zoomed_reward(if self.clip.is_some() { crop.window_mean } else { 0.0 }, zscore) as f32,
+            score: zscore as f32,
+            jump,
+        }))
     }
 
     /// A long-term tuple was sent for `step`: wait for a real step whose score reaches `score`.
@@ -107,7 +205,11 @@ impl Shaping {
         self.pending.add(step, f64::from(score));
     }
 
-    /// Pairs resolved by real step `step` (its score and its reward).
+    pub fn has_pending(&self) -> bool {
+        !self.pending.is_empty()
+    }
+
+    /// Pairs resolved by real step `step` (its score and its reward r_env + shaping).
     pub fn resolve(&mut self, step: u32, score: f32, reward: f32) -> Vec<Resolution> {
         self.pending.on_step(step, f64::from(score), f64::from(reward))
     }

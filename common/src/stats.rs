@@ -26,6 +26,14 @@ pub struct ActorStats {
     pub policy_steps: u64,
     /// The dynamic threshold P_thresh now.
     pub jump_threshold: f64,
+    /// Steps taken past done so that pending pairs resolve (`actor.extend_past_done`).
+    pub extended_steps: u64,
+    /// Where the time goes, in seconds: stepping and rendering the world, annotator round trips
+    /// (maps of o_t and o′), the policy's forward pass, and sending tuples (backpressure included).
+    pub secs_world: f64,
+    pub secs_annotator: f64,
+    pub secs_policy: f64,
+    pub secs_send: f64,
 }
 
 /// What the learner got from one actor incarnation.

@@ -58,20 +58,42 @@ pub enum RewardForm {
 
 /// The composite reward's shaping part, with the episode maxima the reference's gating needs.
 #[derive(Clone, Debug)]
-pub struct Shaping {
+pub struct RewardGate {
     pub form: RewardForm,
     max_clip: f64,
     max_intr: f64,
+    last_zoomed: f64,
 }
 
-impl Shaping {
+impl RewardGate {
     pub fn new(form: RewardForm) -> Self {
-        Self { form, max_clip: f64::NEG_INFINITY, max_intr: f64::NEG_INFINITY }
+        Self { form, max_clip: f64::NEG_INFINITY, max_intr: f64::NEG_INFINITY, last_zoomed: f64::NEG_INFINITY }
     }
     /// Start of an episode: the gates' maxima reset (reference §5.1–5.2).
     pub fn reset(&mut self) {
         self.max_clip = f64::NEG_INFINITY;
         self.max_intr = f64::NEG_INFINITY;
+        self.last_zoomed = f64::NEG_INFINITY;
+    }
+    /// The shaping reward r′ of a zoomed observation: `clip` is its window mean (the reference's
+    /// stand-in, as o′ has no 16-frame clip). Gated against the real steps' maxima, and the
+    /// affordance term also against the last zoomed score (reference §5.3); the maxima of the
+    /// real steps are left as they are.
+    pub fn zoomed_reward(&mut self, clip: f64, intr: f64) -> f64 {
+        match self.form {
+            RewardForm::Paper { alpha } => clip + alpha * intr,
+            RewardForm::Reference => {
+                let mut r = 0.0;
+                if clip > self.max_clip {
+                    r += 0.01 * clip;
+                }
+                if intr > self.max_intr && intr > self.last_zoomed {
+                    r += 0.01 * intr;
+                }
+                self.last_zoomed = intr;
+                r
+            }
+        }
     }
     /// The shaping reward of one step (everything but r_env).
     pub fn reward(&mut self, clip: f64, intr: f64) -> f64 {
@@ -133,14 +155,25 @@ mod tests {
 
     #[test]
     fn reference_gating_pays_only_new_maxima() {
-        let mut s = Shaping::new(RewardForm::Reference);
+        let mut s = RewardGate::new(RewardForm::Reference);
         assert!((s.reward(0.5, 0.2) - 0.007).abs() < 1e-12);
         assert_eq!(s.reward(0.4, 0.1), 0.0);
         assert!((s.reward(0.4, 0.3) - 0.003).abs() < 1e-12);
         s.reset();
         assert!(s.reward(0.1, 0.1) > 0.0);
-        let mut p = Shaping::new(RewardForm::Paper { alpha: 1.0 });
+        let mut p = RewardGate::new(RewardForm::Paper { alpha: 1.0 });
         assert_eq!(p.reward(0.5, 0.25), 0.75);
         assert_eq!(p.reward(0.5, 0.25), 0.75, "paid every step");
+    }
+
+    #[test]
+    fn zoomed_reward_is_gated_by_the_real_maxima_and_the_last_zoom() {
+        let mut s = RewardGate::new(RewardForm::Reference);
+        s.reward(0.5, 0.2);
+        // Both above the real maxima and no zoom yet: both paid, the real maxima stay.
+        assert!((s.zoomed_reward(0.6, 0.3) - 0.009).abs() < 1e-12);
+        // The affordance term must also beat the last zoomed score (0.3).
+        assert!((s.zoomed_reward(0.6, 0.25) - 0.006).abs() < 1e-12);
+        assert!((s.reward(0.55, 0.21) - 0.0076).abs() < 1e-12, "real maxima were not raised by zooms");
     }
 }

@@ -218,6 +218,23 @@ impl Env {
         })
     }
 
+    /// One more step in the same world after the episode ended (the reference keeps acting past
+    /// done until its pending long-term pairs resolve). The result still says `done`; the reward
+    /// is 0, as success was already paid.
+    pub fn step_past_done(&mut self, action: usize) -> Result<StepOut, WorldError> {
+        let was_done = self.done;
+        self.done = false;
+        let mut out = self.step(action);
+        self.done |= was_done;
+        if let Ok(o) = out.as_mut() {
+            o.done |= was_done;
+            if was_done {
+                o.reward = 0.0;
+            }
+        }
+        out
+    }
+
     fn apply(&mut self, action: Action) {
         let a = &mut self.agent;
         match action {

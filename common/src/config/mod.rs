@@ -70,10 +70,55 @@ pub struct WorldSection {
 pub struct ActorConfig {
     /// Number of actor processes.
     pub count: usize,
-    /// Environments stepped by one actor process.
-    pub envs_per_actor: usize,
     /// Ask the annotator for affordance maps (false: zero maps, no annotator needed).
     pub use_annotator: bool,
+    /// How the shaping terms are paid (paper: every step; reference: 0.01 scale, gated).
+    pub reward_form: RewardForm,
+    /// α, the weight of the affordance-driven intrinsic reward in the paper's form.
+    pub alpha: f64,
+    /// Add the MineCLIP stand-in r_clip (the annotator's scorer over the last 16 real frames).
+    pub clip_reward: bool,
+    /// K_r inside P_jump: the paper's raw fourth moment or the reference's excess kurtosis.
+    pub kurtosis: KurtosisForm,
+    /// When a zoom becomes a long-term tuple and carries the jump label.
+    pub zoom_rule: ZoomRule,
+    /// G′ as the paper's discounted sum or the reference's discounted average.
+    pub g_form: GForm,
+    /// Keep acting past done until the episode's pending pairs resolve (reference), instead of
+    /// marking them unresolved at the end (paper's setting, default).
+    pub extend_past_done: bool,
+}
+
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardForm {
+    /// r = r_env + r_clip + α·r_intr every step (paper §3.2.3).
+    Paper,
+    /// 0.01·r_clip + 0.01·r_intr, each paid only when it sets a new episode maximum (reference §5).
+    Reference,
+}
+
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum KurtosisForm {
+    Raw,
+    Excess,
+}
+
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ZoomRule {
+    /// Every zoom above the threshold is a long-term tuple with j = 1 (paper).
+    Paper,
+    /// Stored only if gauss(o′) ≥ gauss(o) + 2σ of all past scores; j = 1 only if a blob is central.
+    Reference,
+}
+
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum GForm {
+    DiscountedSum,
+    ReferenceAverage,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -201,7 +246,17 @@ impl Default for Config {
                 render_height: 160,
                 fov_deg: 70.0,
             },
-            actor: ActorConfig { count: 1, envs_per_actor: 1, use_annotator: true },
+            actor: ActorConfig {
+                count: 1,
+                use_annotator: true,
+                reward_form: RewardForm::Paper,
+                alpha: 1.0,
+                clip_reward: true,
+                kurtosis: KurtosisForm::Raw,
+                zoom_rule: ZoomRule::Paper,
+                g_form: GForm::DiscountedSum,
+                extend_past_done: false,
+            },
             transport: TransportConfig {
                 prefix: String::new(),
                 subscriber_buffer: 256,

@@ -29,7 +29,9 @@ impl Config {
         range("world.render_height", w.render_height, 16, 4096)?;
         range("world.fov_deg", w.fov_deg, 10.0, 170.0)?;
         range("actor.count", self.actor.count, 1, 256)?;
-        range("actor.envs_per_actor", self.actor.envs_per_actor, 1, 64)?;
+        if !(self.actor.alpha.is_finite() && self.actor.alpha >= 0.0) {
+            return Err(bad("actor.alpha", self.actor.alpha, "must be a number ≥ 0"));
+        }
         let t = &self.transport;
         range("transport.subscriber_buffer", t.subscriber_buffer, 1, 1 << 20)?;
         range("transport.max_weights_mib", t.max_weights_mib, 1, 16 * 1024)?;
