@@ -4,7 +4,7 @@ use crate::cli::Cli;
 use crate::env::{Environment, WorldEnv};
 use crate::fake_long::FakeLong;
 use crate::policy::Acting;
-use crate::shaping::Shaping;
+use crate::shaping::{MapSource, Shaping};
 use anyhow::{Context, Result};
 use common::config::Config;
 use common::service::{Services, TupleSender, WeightsSubscriber};
@@ -69,7 +69,8 @@ impl Actor {
         let sender = services.tuple_sender(cli.id, incarnation, shutdown.clone())?;
         let weights = services.weights_subscriber()?;
         let env = WorldEnv::new(&cfg.world)?;
-        let client = if cfg.actor.use_annotator { Some(services.affordance_client(cli.id, env.task_index())?) } else { None };
+        let client: Option<Box<dyn MapSource>> =
+            if cfg.actor.use_annotator { Some(Box::new(services.affordance_client(cli.id, env.task_index())?)) } else { None };
         let state = cfg.run.dir.join("state").join(format!("actor-{}.json", cli.id));
         let shaping = Shaping::new(client, state, &cfg, env.target_class());
         let rng = rand::rngs::StdRng::seed_from_u64(cfg.run.seed ^ (u64::from(cli.id) << 32) ^ incarnation);

@@ -15,6 +15,7 @@ use common::tuple::{MAP_BYTES, OBS_BYTES, OBS_H, OBS_W};
 use image::{imageops, GrayImage, RgbImage};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+use world::zoom::{crop_resize_labels, Rect};
 
 /// What survives an actor restart (issue: "a running Welford accumulator that survives episodes and
 /// actor restarts").
@@ -49,7 +50,25 @@ pub struct StepMaps {
     pub zoomed: Option<Zoomed>,
 }
 
-/// The frame the shaping reads: RGB at render resolution and its semantic map (for r_clip only).
+/// Where M_t comes from: the annotator service in the actor process; tests and reports may plug in
+/// the annotator's virtual exploration directly.
+pub trait MapSource {
+    /// The map of a frame in [0, 1] at its resolution; None while no map can be made (the
+    /// annotator has no trained U-Net for the task).
+    fn map(&mut self, f: &Frame, stop: &Shutdown) -> Result<Option<Map>>;
+}
+
+impl MapSource for AffordanceClient {
+    fn map(&mut self, f: &Frame, stop: &Shutdown) -> Result<Option<Map>> {
+        Ok(match AffordanceClient::map(self, f.rgb, f.width, f.height, stop)? {
+            MapReply::Map(m) => Some(Map::from_u8(f.width, f.height, &m)),
+            MapReply::NotReady => None,
+        })
+    }
+}
+
+/// The frame the shaping reads: RGB at render resolution and its semantic map (read by r_clip,
+/// and by map sources that annotate from it; never by the agent's networks).
 pub struct Frame<'a> {
     pub rgb: &'a [u8],
     pub semantic: &'a [u8],
@@ -58,7 +77,7 @@ pub struct Frame<'a> {
 }
 
 pub struct Shaping {
-    client: Option<AffordanceClient>,
+    client: Option<Box<dyn MapSource>>,
     gauss: Option<Gaussian>,
     pub state: Persisted,
     state_file: PathBuf,
@@ -87,7 +106,7 @@ fn map_bytes(m: &Map) -> Vec<u8> {
 
 impl Shaping {
     /// `client` is None when the actor runs without the annotator: zero maps, no jumps, r_clip only.
-    pub fn new(client: Option<AffordanceClient>, state_file: PathBuf, cfg: &Config, target_class: u8) -> Self {
+    pub fn new(client: Option<Box<dyn MapSource>>, state_file: PathBuf, cfg: &Config, target_class: u8) -> Self {
         let state = std::fs::read(&state_file).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
         let a = &cfg.actor;
         let g_form = match a.g_form {
@@ -132,19 +151,18 @@ impl Shaping {
         debug_assert!(self.pending.is_empty());
     }
 
-    fn map_of(&mut self, rgb: &[u8], w: usize, h: usize, stop: &Shutdown) -> Result<Option<Map>> {
-        let Some(client) = self.client.as_mut() else { return Ok(None) };
-        Ok(match client.map(rgb, w, h, stop)? {
-            MapReply::Map(m) => Some(Map::from_u8(w, h, &m)),
-            MapReply::NotReady => None,
-        })
+    fn map_of(&mut self, f: &Frame, stop: &Shutdown) -> Result<Option<Map>> {
+        match self.client.as_mut() {
+            Some(c) => c.map(f, stop),
+            None => Ok(None),
+        }
     }
 
     /// The maps and rewards of one real frame.
     pub fn step(&mut self, f: &Frame, stop: &Shutdown) -> Result<StepMaps> {
         let (w, h) = (f.width, f.height);
         let clip = self.clip.as_mut().map_or(0.0, |c| c.step(f.semantic, self.target_class));
-        let Some(m) = self.map_of(f.rgb, w, h, stop)? else {
+        let Some(m) = self.map_of(f, stop)? else {
             if self.ready && self.client.is_some() {
                 tracing::warn!("the annotator has no trained U-Net for this task: acting without affordance maps");
                 self.ready = false;
@@ -180,7 +198,8 @@ impl Shaping {
         let Some(crop) = zoom_crop(m, g) else { return Ok(None) };
         let frame = RgbImage::from_raw(w as u32, h as u32, f.rgb.to_vec()).expect("frame size");
         let z = zoom_image(&frame, &crop, w, h, w as u32, h as u32);
-        let Some(mz) = self.map_of(z.as_raw(), w, h, stop)? else { return Ok(None) };
+        let zsem = crop_resize_labels(f.semantic, w, h, Rect { x: crop.x, y: crop.y, w: crop.w, h: crop.h });
+        let Some(mz) = self.map_of(&Frame { rgb: z.as_raw(), semantic: &zsem, width: w, height: h }, stop)? else { return Ok(None) };
         let zscore = intrinsic_reward(&mz, g, false);
         let jump = match self.zoom_rule {
             ZoomRule::Paper => true,

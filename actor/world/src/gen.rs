@@ -140,7 +140,7 @@ pub fn generate(seed: u64, sx: usize, sz: usize, h: usize) -> Generated {
 
     place_iron(&mut world, &heights, &mut rng);
     place_trees(&mut world, &heights, &mut rng);
-    world.rebuild_bricks();
+    world.rebuild_tops();
     let sheep = place_sheep(&world, &heights, &mut rng);
     Generated { world, sheep }
 }

@@ -1,14 +1,10 @@
-//! Flat voxel storage plus a coarse occupancy grid the renderer uses to skip empty space.
+//! Flat voxel storage plus column heights at three scales that the renderer uses to skip air.
 
 use crate::biome::Biome;
 use crate::blocks::{self, Block};
 
-/// Side of the cubic bricks of the occupancy grid.
-pub const BRICK: i32 = 4;
-pub const BRICK_SHIFT: i32 = 2;
-/// Side of the coarse columns (16×16 blocks) whose top height lets sky rays skip far.
-pub const COARSE: i32 = 16;
-pub const COARSE_SHIFT: i32 = 4;
+/// log2 of the sides of the square column groups with a stored top height: 1×1, 4×4, 16×16.
+pub const LEVEL_SHIFTS: [i32; 3] = [0, 2, 4];
 
 #[derive(Clone)]
 pub struct World {
@@ -16,43 +12,37 @@ pub struct World {
     pub sz: usize,
     pub h: usize,
     /// Index `(x*sz + z)*h + y`: a column is contiguous, which suits both the generator (fills
-    /// columns) and rays (most rays cross few columns but many heights near the ground).
+    /// columns) and rays (they scan a column's cells in order).
     blocks: Vec<Block>,
-    /// Non-air block count per brick, index `(bx*bsz + bz)*bh + by`.
-    bricks: Vec<u8>,
-    pub(crate) bsz: usize,
-    pub(crate) bh: usize,
     biomes: Vec<Biome>,
     pub sea_level: i32,
-    /// Highest non-air y per 4×4 column of bricks, index `bx*bsz + bz` (never lowered either).
-    col_top: Vec<i32>,
-    /// Highest non-air y per 16×16 column, index `cx*csz + cz` (never lowered either).
-    coarse_top: Vec<i32>,
-    csz: usize,
-    /// No block above this height (never lowered when blocks are removed; rays only need a bound).
+    /// Per level of `LEVEL_SHIFTS`: one more than the highest non-air y of each column group
+    /// (0 when empty), index `(x >> shift) * tops_nz[level] + (z >> shift)`. Kept as f32 because
+    /// rays compare heights along the ray with it. Never lowered when blocks are removed: rays
+    /// only need an upper bound, and they check the cells themselves below it.
+    tops: [Vec<f32>; 3],
+    tops_nz: [usize; 3],
+    /// No block above this height (never lowered either).
     max_top: i32,
 }
 
 impl World {
     pub fn new_empty(sx: usize, sz: usize, h: usize, sea_level: i32) -> World {
-        let bsx = sx.div_ceil(BRICK as usize);
-        let bsz = sz.div_ceil(BRICK as usize);
-        let bh = h.div_ceil(BRICK as usize);
-        let (csx, csz) = (sx.div_ceil(COARSE as usize), sz.div_ceil(COARSE as usize));
+        let groups = |shift: i32| (sx.div_ceil(1 << shift), sz.div_ceil(1 << shift));
+        let tops = LEVEL_SHIFTS.map(|s| {
+            let (nx, nz) = groups(s);
+            vec![0.0; nx * nz]
+        });
         World {
             sx,
             sz,
             h,
             blocks: vec![blocks::AIR; sx * sz * h],
-            bricks: vec![0; bsx * bsz * bh],
-            bsz,
-            bh,
             biomes: vec![Biome::Plains; sx * sz],
             sea_level,
             max_top: -1,
-            col_top: vec![-1; bsx * bsz],
-            coarse_top: vec![-1; csx * csz],
-            csz,
+            tops,
+            tops_nz: LEVEL_SHIFTS.map(|s| groups(s).1),
         }
     }
 
@@ -64,17 +54,6 @@ impl World {
     #[inline]
     pub(crate) fn index(&self, x: i32, y: i32, z: i32) -> usize {
         (x as usize * self.sz + z as usize) * self.h + y as usize
-    }
-
-    /// Index distance between neighbouring cells along x.
-    #[inline]
-    pub(crate) fn stride_x(&self) -> usize {
-        self.sz * self.h
-    }
-
-    #[inline]
-    pub(crate) fn brick_index(&self, x: i32, y: i32, z: i32) -> usize {
-        ((x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize) * self.bh + (y >> BRICK_SHIFT) as usize
     }
 
     /// Air outside the world (above, and beyond the edges), bedrock below it.
@@ -89,16 +68,16 @@ impl World {
         self.blocks[self.index(x, y, z)]
     }
 
-    /// Highest block of the 4×4 brick column holding (x, z); cells must be in bounds.
+    /// One more than the highest block of the column group of `level` holding (x, z), which
+    /// must be in bounds.
     #[inline]
-    pub(crate) fn column_top(&self, x: i32, z: i32) -> i32 {
-        self.col_top[(x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize]
-    }
-
-    /// Highest block of the 16×16 column holding (x, z); cells must be in bounds.
-    #[inline]
-    pub(crate) fn coarse_top(&self, x: i32, z: i32) -> i32 {
-        self.coarse_top[(x >> COARSE_SHIFT) as usize * self.csz + (z >> COARSE_SHIFT) as usize]
+    pub(crate) fn top_above(&self, level: usize, x: i32, z: i32) -> f32 {
+        let shift = LEVEL_SHIFTS[level];
+        let i = (x >> shift) as usize * self.tops_nz[level] + (z >> shift) as usize;
+        debug_assert!(i < self.tops[level].len());
+        // SAFETY: x < sx and z < sz, so (x >> shift, z >> shift) is a group of the grid sized
+        // by div_ceil in `new_empty`.
+        unsafe { *self.tops[level].get_unchecked(i) }
     }
 
     #[inline]
@@ -106,9 +85,14 @@ impl World {
         self.max_top
     }
 
-    #[inline]
-    pub(crate) fn brick_occupied(&self, bi: usize) -> bool {
-        self.bricks[bi] != 0
+    /// Raises the stored heights for a non-air block at (x, y, z).
+    fn raise_tops(&mut self, x: i32, y: i32, z: i32) {
+        self.max_top = self.max_top.max(y);
+        for (level, &shift) in LEVEL_SHIFTS.iter().enumerate() {
+            let i = (x >> shift) as usize * self.tops_nz[level] + (z >> shift) as usize;
+            let t = &mut self.tops[level][i];
+            *t = t.max((y + 1) as f32);
+        }
     }
 
     pub fn set(&mut self, x: i32, y: i32, z: i32, b: Block) {
@@ -122,17 +106,7 @@ impl World {
         }
         self.blocks[i] = b;
         if b != blocks::AIR {
-            self.max_top = self.max_top.max(y);
-            let ci = (x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize;
-            self.col_top[ci] = self.col_top[ci].max(y);
-            let ki = (x >> COARSE_SHIFT) as usize * self.csz + (z >> COARSE_SHIFT) as usize;
-            self.coarse_top[ki] = self.coarse_top[ki].max(y);
-        }
-        let bi = self.brick_index(x, y, z);
-        if old == blocks::AIR {
-            self.bricks[bi] += 1;
-        } else if b == blocks::AIR {
-            self.bricks[bi] -= 1;
+            self.raise_tops(x, y, z);
         }
     }
 
@@ -142,25 +116,15 @@ impl World {
         &mut self.blocks[start..start + self.h]
     }
 
-    /// Rebuilds the occupancy grid after bulk column writes.
-    pub(crate) fn rebuild_bricks(&mut self) {
-        self.bricks.iter_mut().for_each(|c| *c = 0);
-        self.col_top.iter_mut().for_each(|c| *c = -1);
-        self.coarse_top.iter_mut().for_each(|c| *c = -1);
+    /// Recomputes the column heights after bulk column writes.
+    pub(crate) fn rebuild_tops(&mut self) {
+        self.tops.iter_mut().for_each(|t| t.iter_mut().for_each(|c| *c = 0.0));
         self.max_top = -1;
         for x in 0..self.sx as i32 {
             for z in 0..self.sz as i32 {
                 let base = self.index(x, 0, z);
-                for y in 0..self.h as i32 {
-                    if self.blocks[base + y as usize] != blocks::AIR {
-                        let bi = self.brick_index(x, y, z);
-                        self.bricks[bi] += 1;
-                        self.max_top = self.max_top.max(y);
-                        let ci = (x >> BRICK_SHIFT) as usize * self.bsz + (z >> BRICK_SHIFT) as usize;
-                        self.col_top[ci] = self.col_top[ci].max(y);
-                        let ki = (x >> COARSE_SHIFT) as usize * self.csz + (z >> COARSE_SHIFT) as usize;
-                        self.coarse_top[ki] = self.coarse_top[ki].max(y);
-                    }
+                if let Some(y) = self.blocks[base..base + self.h].iter().rposition(|&b| b != blocks::AIR) {
+                    self.raise_tops(x, y as i32, z);
                 }
             }
         }

@@ -15,6 +15,7 @@ pub mod grid;
 pub mod inventory;
 pub mod nav;
 pub mod physics;
+pub mod raycast;
 pub mod render;
 pub mod scripted;
 pub mod semantic;

@@ -1,11 +1,13 @@
-//! CPU first-person renderer: one voxel DDA ray per pixel that skips empty 4×4×4 bricks and
-//! stops at the view distance, procedural textures with distance-picked mips, face shading,
+//! CPU first-person renderer: one ray per pixel (`raycast::trace`, which skips the air above
+//! column groups) that stops at the view distance, procedural textures with distance-picked mips, face shading,
 //! sky gradient and distance fog; then sheep box models over the pixels their screen box covers.
 //! Writes RGB, semantic class and depth for the same pixels into a reused [`Frame`].
 
-use crate::blocks::{self, Block};
+use crate::blocks;
 use crate::entities::Sheep;
-use crate::grid::{World, BRICK, COARSE};
+use crate::grid::World;
+use crate::raycast::floor_i;
+pub use crate::raycast::{trace, Hit};
 use crate::semantic;
 use crate::texture::{self, Textures, FACE_BOTTOM, FACE_SIDE, FACE_TOP, LEVELS};
 
@@ -57,169 +59,6 @@ pub fn basis(yaw: f32, pitch: f32) -> ([f32; 3], [f32; 3], [f32; 3]) {
     let r = [-cy, 0.0, -sy];
     let u = [-sy * sp, cp, cy * sp];
     (f, r, u)
-}
-
-#[derive(Clone, Copy, Debug)]
-pub struct Hit {
-    pub t: f32,
-    pub block: Block,
-    pub cell: [i32; 3],
-    /// Axis crossed to enter the cell (0 x, 1 y, 2 z); 3 when the ray starts inside it.
-    pub axis: usize,
-    /// Sign of the ray on that axis; the face hit is on the opposite side.
-    pub step: i32,
-}
-
-/// Voxel DDA from `o` along `d` (unit length for distances in blocks). Water is transparent when
-/// `through_water` (the eye is under water). Returns None when the ray leaves the world or
-/// passes `max_t`.
-///
-/// Empty space is skipped in boxes: above the highest block of a 16×16 or 4×4 column the whole
-/// column is empty (this is what makes sky and horizon rays cheap), and an empty 4×4×4 brick is
-/// crossed in one jump. Cells are stepped one by one only in occupied bricks.
-pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water: bool) -> Option<Hit> {
-    let (sx, sz, sh) = (world.sx as i32, world.sz as i32, world.h as i32);
-    let size = [sx, sh, sz];
-    let mut c = [floor_i(o[0]), floor_i(o[1]), floor_i(o[2])];
-    let top = world.max_top();
-    let step = [sign(d[0]), sign(d[1]), sign(d[2])];
-    let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
-    let tdelta = [inv[0].abs(), inv[1].abs(), inv[2].abs()];
-    let see_through = if through_water { blocks::WATER } else { blocks::AIR };
-    let stride = [step[0] as isize * world.stride_x() as isize, step[1] as isize, step[2] as isize * world.h as isize];
-    let blocks_raw = world.raw();
-    let mut tmax = [0.0f32; 3];
-    set_tmax(&mut tmax, c, o, step, inv);
-    let mut t = 0.0f32;
-    let mut axis = 3usize;
-    // Every pass moves the cell forward along the ray, so a ray crosses at most sx + sh + sz
-    // boxes; a cap turns any rounding corner case (a ray grazing edges) into "sky", never a hang.
-    let mut budget = 2 * (sx + sh + sz) + 16;
-    loop {
-        budget -= 1;
-        if budget < 0 {
-            return None;
-        }
-        // Out of the world's box, or above everything while rising: nothing more to hit.
-        if c[0] < 0 || c[2] < 0 || c[0] >= sx || c[2] >= sz || c[1] >= sh || (c[1] > top && step[1] >= 0) {
-            return None;
-        }
-        if c[1] < 0 {
-            return Some(Hit { t, block: blocks::BEDROCK, cell: c, axis, step: step[axis.min(2)] });
-        }
-        let col_top = world.column_top(c[0], c[2]);
-        let bx = c[0] & !(BRICK - 1);
-        let bz = c[2] & !(BRICK - 1);
-        let by = c[1] & !(BRICK - 1);
-        let skip_box = if c[1] > col_top {
-            let coarse_top = world.coarse_top(c[0], c[2]);
-            if c[1] > coarse_top {
-                let (kx, kz) = (c[0] & !(COARSE - 1), c[2] & !(COARSE - 1));
-                Some(([kx, coarse_top + 1, kz], [kx + COARSE, sh, kz + COARSE]))
-            } else {
-                Some(([bx, col_top + 1, bz], [bx + BRICK, sh, bz + BRICK]))
-            }
-        } else if !world.brick_occupied(world.brick_index(c[0], c[1], c[2])) {
-            Some(([bx, by, bz], [bx + BRICK, by + BRICK, bz + BRICK]))
-        } else {
-            None
-        };
-        if let Some((bmin, bmax)) = skip_box {
-            let mut te = [f32::INFINITY; 3];
-            for a in 0..3 {
-                if step[a] > 0 {
-                    te[a] = (bmax[a] as f32 - o[a]) * inv[a];
-                } else if step[a] < 0 {
-                    te[a] = (bmin[a] as f32 - o[a]) * inv[a];
-                }
-            }
-            let a = argmin(te);
-            let t_exit = te[a].max(t);
-            if t_exit > max_t {
-                return None;
-            }
-            for k in 0..3 {
-                c[k] = if k == a {
-                    if step[k] > 0 { bmax[k] } else { bmin[k] - 1 }
-                } else {
-                    // The cell never moves against the ray: where the ray grazes an edge,
-                    // rounding could otherwise send it back to the box it came from, forever.
-                    let f = floor_i(o[k] + d[k] * t_exit).clamp(bmin[k], bmax[k] - 1);
-                    if step[k] > 0 { f.max(c[k]) } else if step[k] < 0 { f.min(c[k]) } else { f }
-                };
-            }
-            set_tmax(&mut tmax, c, o, step, inv);
-            t = t_exit;
-            axis = a;
-            continue;
-        }
-        // Occupied brick: step cell by cell until a hit or until the ray leaves the brick (or
-        // the world, where a brick sticks out of it).
-        let lo = [bx, by, bz];
-        let span = [
-            ((bx + BRICK).min(size[0]) - 1 - bx) as u32,
-            ((by + BRICK).min(size[1]) - 1 - by) as u32,
-            ((bz + BRICK).min(size[2]) - 1 - bz) as u32,
-        ];
-        let mut idx = world.index(c[0], c[1], c[2]) as isize;
-        loop {
-            // SAFETY: `c` is inside the world box here (checked above on entry, and the loop
-            // leaves as soon as a step takes it out of the brick clipped to the world), and `idx`
-            // is `world.index(c)`, so it is in bounds of `blocks_raw`.
-            debug_assert!(world.in_bounds(c[0], c[1], c[2]) && idx as usize == world.index(c[0], c[1], c[2]));
-            let b = unsafe { *blocks_raw.get_unchecked(idx as usize) };
-            if b != blocks::AIR && b != see_through {
-                return Some(Hit { t, block: b, cell: c, axis, step: if axis < 3 { step[axis] } else { 0 } });
-            }
-            let a = argmin(tmax);
-            t = tmax[a];
-            if t > max_t {
-                return None;
-            }
-            c[a] += step[a];
-            tmax[a] += tdelta[a];
-            axis = a;
-            if (c[a] - lo[a]) as u32 > span[a] {
-                break;
-            }
-            idx += stride[a];
-        }
-    }
-}
-
-/// Distance along the ray to the next cell boundary on each axis, from cell `c`.
-#[inline]
-fn set_tmax(tmax: &mut [f32; 3], c: [i32; 3], o: [f32; 3], step: [i32; 3], inv: [f32; 3]) {
-    for a in 0..3 {
-        tmax[a] = if step[a] == 0 { f32::INFINITY } else { ((c[a] + (step[a] > 0) as i32) as f32 - o[a]) * inv[a] };
-    }
-}
-
-/// `floor` without a libm call (the x86-64 baseline has no rounding instruction).
-#[inline]
-pub(crate) fn floor_i(x: f32) -> i32 {
-    let i = x as i32;
-    if (i as f32) > x { i - 1 } else { i }
-}
-
-#[inline]
-fn sign(x: f32) -> i32 {
-    if x > 0.0 {
-        1
-    } else if x < 0.0 {
-        -1
-    } else {
-        0
-    }
-}
-
-/// Index of the smallest value, the lowest index on ties; written as selects (no branches).
-#[inline]
-fn argmin(v: [f32; 3]) -> usize {
-    let lt = v[1] < v[0];
-    let a01 = lt as usize;
-    let m01 = if lt { v[1] } else { v[0] };
-    if v[2] < m01 { 2 } else { a01 }
 }
 
 fn frac(x: f32) -> f32 {
