@@ -1,16 +1,21 @@
 #!/usr/bin/env bash
-# The main job on one machine: annotator + learner + N actors on the built-in world, under a small
-# supervisor that restarts a crashed actor, stops everything on Ctrl-C (or when the learner or the
-# annotator fails for good) and prints a status line.
+# The main job on one machine: the annotator's pipeline for the task the first time (collect →
+# annotate → train the U-Net, cached per task and preset), then annotator + learner + N actors on
+# the built-in world under a small supervisor that restarts a crashed actor or annotator, stops
+# everything on Ctrl-C/SIGTERM (or when the learner fails) and prints a status line.
 #
 #   deploy/local.sh --actors N [--task log|water|sand|wool|iron] [--preset paper|cpu|tiny]
-#                   [--steps TOTAL_ENV_STEPS] [--run-dir DIR] [--debug] [-- extra --set k=v ...]
+#                   [--steps TOTAL_ENV_STEPS] [--run-dir DIR] [--resume] [--no-long-term]
+#                   [--no-intrinsic] [--no-annotator] [--debug] [-- extra --set k=v ...]
+#
+# LSI_BIN_DIR=DIR uses binaries already built there (tests); LSI_ANNOTATOR_CACHE=DIR moves the
+# U-Net cache (default runs/.annotator).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-ACTORS=1 TASK=log PRESET=cpu STEPS=0 RUN_DIR="" PROFILE=release EXTRA=()
-usage() { sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; }
+ACTORS=1 TASK=log PRESET=cpu STEPS=0 RUN_DIR="" PROFILE=release RESUME=0 ANNOTATOR=1 EXTRA=() ABLATE=()
+usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --actors) ACTORS="${2:?--actors needs a number}"; shift 2 ;;
@@ -18,6 +23,10 @@ while [ $# -gt 0 ]; do
     --preset) PRESET="${2:?--preset needs a name}"; shift 2 ;;
     --steps) STEPS="${2:?--steps needs a number}"; shift 2 ;;
     --run-dir) RUN_DIR="${2:?--run-dir needs a path}"; shift 2 ;;
+    --resume) RESUME=1; shift ;;
+    --no-long-term) ABLATE+=(--set model.no_long_term=true); shift ;;
+    --no-intrinsic) ABLATE+=(--set behaviour.no_intrinsic=true); shift ;;
+    --no-annotator) ANNOTATOR=0; shift ;;
     --debug) PROFILE=debug; shift ;;
     -h|--help) usage; exit 0 ;;
     --) shift; EXTRA=("$@"); break ;;
@@ -26,11 +35,19 @@ while [ $# -gt 0 ]; do
 done
 [[ "$ACTORS" =~ ^[0-9]+$ && "$ACTORS" -ge 1 ]] || { echo "local.sh: --actors must be a whole number ≥ 1, not '$ACTORS'" >&2; exit 2; }
 [[ "$STEPS" =~ ^[0-9]+$ ]] || { echo "local.sh: --steps must be a whole number, not '$STEPS'" >&2; exit 2; }
-RUN_DIR="${RUN_DIR:-runs/$TASK-$(date +%Y%m%d-%H%M%S)}"
+if [ -z "$RUN_DIR" ]; then
+  [ "$RESUME" = 1 ] && { echo "local.sh: --resume needs the --run-dir of the run to continue" >&2; exit 2; }
+  RUN_DIR="runs/$TASK-$(date +%Y%m%d-%H%M%S)"
+fi
+if [ "$RESUME" = 1 ] && [ ! -d "$RUN_DIR/checkpoint" ] && [ ! -d "$RUN_DIR/episodes" ]; then
+  echo "local.sh: --resume: $RUN_DIR holds no checkpoint or episodes to continue from" >&2; exit 2
+fi
 
 "$ROOT/deploy/setup.sh"
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-if [ "$PROFILE" = release ]; then
+if [ -n "${LSI_BIN_DIR:-}" ]; then
+  BIN="$LSI_BIN_DIR"
+elif [ "$PROFILE" = release ]; then
   echo "local: building (release)…" >&2
   cargo build --release --bins --locked -q
   BIN="$ROOT/target/release"
@@ -39,15 +56,32 @@ else
   BIN="$ROOT/target/debug"
 fi
 
-mkdir -p "$RUN_DIR/logs"
+mkdir -p "$RUN_DIR/logs" "$RUN_DIR/pids"
 PREFIX="local-$$"
 ARGS=(--preset "$PRESET" --run-dir "$RUN_DIR" --prefix "$PREFIX" --set "actor.count=$ACTORS" --set "world.task=\"$TASK\"")
-for e in "${EXTRA[@]}"; do ARGS+=("$e"); done
+[ "$ANNOTATOR" = 0 ] && ARGS+=(--set actor.use_annotator=false)
+for e in "${ABLATE[@]}" "${EXTRA[@]}"; do ARGS+=("$e"); done
 # Validate the config once, up front, so a typo is one clear line instead of N crashed actors.
 "$BIN/learner" "${ARGS[@]}" check-config >/dev/null
 
+# The annotator's data and U-Net live in a cache shared by runs of the same task and preset.
+if [ "$ANNOTATOR" = 1 ]; then
+  CACHE="${LSI_ANNOTATOR_CACHE:-$ROOT/runs/.annotator}/$PRESET-$TASK"
+  mkdir -p "$CACHE"
+  if [ -e "$RUN_DIR/annotator" ] && [ ! -L "$RUN_DIR/annotator" ]; then
+    echo "local: $RUN_DIR/annotator is the run's own annotator data; using it" >&2
+  else
+    ln -sfn "$(cd "$CACHE" && pwd)" "$RUN_DIR/annotator"
+  fi
+  if [ ! -f "$RUN_DIR/annotator/.ready" ]; then
+    echo "local: first run of task $TASK with preset $PRESET: collect → annotate → train the U-Net (cached in $CACHE)…" >&2
+    "$BIN/annotator" "${ARGS[@]}" all --tasks "$TASK" 2>&1 | tee -a "$RUN_DIR/logs/annotator-pipeline.log" >&2
+    [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "local: the annotator pipeline failed; see $RUN_DIR/logs/annotator-pipeline.log" >&2; exit 1; }
+    touch "$RUN_DIR/annotator/.ready"
+  fi
+fi
+
 declare -A PID RESTARTS
-STOPPING=0
 per_actor_steps=0
 [ "$STEPS" -gt 0 ] && per_actor_steps=$(( (STEPS + ACTORS - 1) / ACTORS ))
 
@@ -55,19 +89,29 @@ start() { # start NAME BINARY ARGS...
   local name=$1 bin=$2; shift 2
   "$BIN/$bin" "$@" "${ARGS[@]}" >>"$RUN_DIR/logs/$name.log" 2>&1 &
   PID[$name]=$!
+  echo "${PID[$name]}" >"$RUN_DIR/pids/$name.pid"
 }
 stop_all() {
-  STOPPING=1
-  for n in "${!PID[@]}"; do [[ $n == actor-* ]] && kill -TERM "${PID[$n]}" 2>/dev/null || true; done
-  for n in "${!PID[@]}"; do [[ $n == actor-* ]] && wait "${PID[$n]}" 2>/dev/null || true; done
+  local n
+  for n in "${!PID[@]}"; do [[ $n == actor-* && ${PID[$n]} != done ]] && kill -TERM "${PID[$n]}" 2>/dev/null || true; done
+  for n in "${!PID[@]}"; do [[ $n == actor-* && ${PID[$n]} != done ]] && wait "${PID[$n]}" 2>/dev/null || true; done
   for n in annotator learner; do [ -n "${PID[$n]:-}" ] && kill -TERM "${PID[$n]}" 2>/dev/null || true; done
   for n in annotator learner; do [ -n "${PID[$n]:-}" ] && wait "${PID[$n]}" 2>/dev/null || true; done
+  rm -rf "$RUN_DIR/pids"
 }
-trap 'echo; echo "local: stopping…" >&2; stop_all; "$BIN/learner" status --run-dir "$RUN_DIR" >&2 || true; echo "local: stopped; run dir $RUN_DIR" >&2; exit 0' INT TERM
+status_line() {
+  local r=0 n
+  for n in "${!RESTARTS[@]}"; do r=$((r + ${RESTARTS[$n]})); done
+  echo "local: $("$BIN/learner" status --run-dir "$RUN_DIR" 2>/dev/null || echo 'starting…') restarts=$r"
+}
+trap 'echo; echo "local: stopping…" >&2; stop_all; status_line >&2; echo "local: stopped; run dir $RUN_DIR" >&2; exit 0' INT TERM
 
 echo "local: run dir $RUN_DIR, $ACTORS actor(s), task $TASK, preset $PRESET" >&2
-start annotator annotator
-start learner learner
+RESTARTS[annotator]=0
+[ "$ANNOTATOR" = 1 ] && start annotator annotator
+LEARNER_ARGS=()
+[ "$RESUME" = 1 ] && LEARNER_ARGS=(--resume)
+start learner learner "${LEARNER_ARGS[@]}"
 # Mirror the learner's progress lines to the terminal.
 tail -n +1 -F "$RUN_DIR/logs/learner.log" 2>/dev/null | sed -u 's/^/[learner] /' &
 TAIL=$!
@@ -77,23 +121,32 @@ for ((k = 0; k < ACTORS; k++)); do
   start "actor-$k" actor --id "$k" --max-steps "$per_actor_steps"
 done
 
+# A process that exited: 0 = done; otherwise restart it (actor, annotator) or stop (learner).
+reap() { # reap NAME → sets rc
+  wait "${PID[$1]}" && rc=0 || rc=$?
+}
 last_status=0
 while true; do
   sleep 1
-  for n in learner annotator; do
-    if ! kill -0 "${PID[$n]}" 2>/dev/null; then
-      wait "${PID[$n]}" && rc=0 || rc=$?
-      echo "local: the $n exited (status $rc); stopping the run — see $RUN_DIR/logs/$n.log" >&2
-      tail -n 5 "$RUN_DIR/logs/$n.log" >&2 || true
-      stop_all; exit 1
-    fi
-  done
+  if ! kill -0 "${PID[learner]}" 2>/dev/null; then
+    reap learner
+    echo "local: the learner exited (status $rc); stopping the run — see $RUN_DIR/logs/learner.log" >&2
+    tail -n 5 "$RUN_DIR/logs/learner.log" >&2 || true
+    stop_all; exit 1
+  fi
+  if [ "$ANNOTATOR" = 1 ] && ! kill -0 "${PID[annotator]}" 2>/dev/null; then
+    reap annotator
+    RESTARTS[annotator]=$(( ${RESTARTS[annotator]} + 1 ))
+    echo "local: the annotator died (status $rc); actors wait for it; restart #${RESTARTS[annotator]}" >&2
+    tail -n 3 "$RUN_DIR/logs/annotator.log" >&2 || true
+    start annotator annotator
+  fi
   running=0
   for ((k = 0; k < ACTORS; k++)); do
     n="actor-$k"
-    if kill -0 "${PID[$n]}" 2>/dev/null; then running=$((running + 1)); continue; fi
     [ "${PID[$n]}" = done ] && continue
-    wait "${PID[$n]}" && rc=0 || rc=$?
+    if kill -0 "${PID[$n]}" 2>/dev/null; then running=$((running + 1)); continue; fi
+    reap "$n"
     if [ "$rc" -eq 0 ]; then PID[$n]=done; continue; fi
     RESTARTS[$n]=$(( ${RESTARTS[$n]} + 1 ))
     echo "local: $n died (status $rc); restart #${RESTARTS[$n]}" >&2
@@ -103,13 +156,12 @@ while true; do
   if [ "$running" -eq 0 ]; then
     echo "local: all actors finished their $per_actor_steps steps" >&2
     stop_all
-    "$BIN/learner" status --run-dir "$RUN_DIR" >&2 || true
+    status_line >&2
     exit 0
   fi
   now=$(date +%s)
   if [ $((now - last_status)) -ge 5 ]; then
-    r=0; for ((k = 0; k < ACTORS; k++)); do r=$((r + ${RESTARTS[actor-$k]})); done
-    echo "local: $("$BIN/learner" status --run-dir "$RUN_DIR" 2>/dev/null || echo 'starting…') restarts=$r" >&2
+    status_line >&2
     last_status=$now
   fi
 done

@@ -36,6 +36,8 @@ pub(crate) struct Actor {
     /// This actor's share of the learner's random prefill.
     pub prefill: u64,
     pub stats: ActorStats,
+    /// Env steps of this actor's earlier incarnations (from its saved state).
+    pub earlier_steps: u64,
     pub stats_file: PathBuf,
     pub shutdown: Shutdown,
     started: Instant,
@@ -51,7 +53,7 @@ pub fn run(cli: Cli) -> Result<()> {
         actor.episode(world_seed)?;
     }
     actor.refresh();
-    actor.shaping.save()?;
+    actor.save_state()?;
     write_json(&actor.stats_file, &actor.stats)?;
     tracing::info!(actor = cli.id, steps = actor.stats.env_steps, sent_short = actor.stats.sent_short, "actor stopped");
     Ok(())
@@ -76,7 +78,12 @@ impl Actor {
         let rng = rand::rngs::StdRng::seed_from_u64(cfg.run.seed ^ (u64::from(cli.id) << 32) ^ incarnation);
         let acting = Acting::new(&cfg);
         let prefill = cfg.learner.prefill_steps / cfg.actor.count as u64;
-        let stats = ActorStats { actor: cli.id, incarnation, ..Default::default() };
+        let earlier_steps = shaping.state.env_steps;
+        let stats = ActorStats { actor: cli.id, incarnation, restored_threshold_samples: shaping.state.threshold.stats.count, ..Default::default() };
+        if earlier_steps > 0 {
+            let t = &shaping.state.threshold;
+            tracing::info!(actor = cli.id, earlier_steps, samples = t.stats.count, threshold = t.threshold(), "restored this actor's state");
+        }
         let now = Instant::now();
         Ok(Self {
             use_maps: cfg.actor.use_annotator,
@@ -93,6 +100,7 @@ impl Actor {
             acting,
             prefill,
             stats,
+            earlier_steps,
             stats_file,
             shutdown,
             started: now,
@@ -102,7 +110,12 @@ impl Actor {
     }
 
     pub fn budget_spent(&self) -> bool {
-        self.max_steps > 0 && self.stats.env_steps >= self.max_steps
+        self.max_steps > 0 && self.earlier_steps + self.stats.env_steps >= self.max_steps
+    }
+
+    fn save_state(&mut self) -> Result<()> {
+        self.shaping.state.env_steps = self.earlier_steps + self.stats.env_steps;
+        self.shaping.save()
     }
 
     /// Between steps: newer policy weights, counters on disk, a log line now and then.
@@ -115,7 +128,7 @@ impl Actor {
         }
         if self.last_stats.elapsed() >= STATS_PERIOD {
             self.services.maybe_cleanup();
-            self.shaping.save()?;
+            self.save_state()?;
             self.refresh();
             write_json(&self.stats_file, &self.stats).with_context(|| format!("cannot write {}", self.stats_file.display()))?;
             self.last_stats = Instant::now();

@@ -25,6 +25,10 @@ pub struct Persisted {
     /// Every real frame's affordance score: the 2σ margin of the reference's zoom rule.
     #[serde(default)]
     pub scores: Welford,
+    /// Env steps of every incarnation of this actor, so that a restarted actor's `--max-steps`
+    /// counts what its predecessors already did.
+    #[serde(default)]
+    pub env_steps: u64,
 }
 
 /// The long-term part of a step, when the jump flag is set.

@@ -24,8 +24,10 @@ pub struct ActorStats {
     pub long_tuples: u64,
     /// Actions taken by the learned policy (the rest were the random prefill).
     pub policy_steps: u64,
-    /// The dynamic threshold P_thresh now.
+    /// The dynamic threshold P_thresh now, and how many P_jump values this incarnation restored
+    /// from the actor's saved state (0 on a first start).
     pub jump_threshold: f64,
+    pub restored_threshold_samples: u64,
     /// Steps taken past done so that pending pairs resolve (`actor.extend_past_done`).
     pub extended_steps: u64,
     /// Where the time goes, in seconds: stepping and rendering the world, annotator round trips
