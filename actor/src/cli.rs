@@ -2,14 +2,16 @@ use common::config::ConfigArgs;
 use common::telemetry::LogArgs;
 use std::path::PathBuf;
 
-/// Step the built-in world and push tuples to the learner.
+/// Step the built-in world and push tuples to the learner (or, with `eval`, measure a policy).
 #[derive(Debug, clap::Parser)]
-#[command(name = "actor", version)]
+#[command(name = "actor", version, args_conflicts_with_subcommands = true)]
 pub struct Cli {
-    /// This actor's id (0-based); it seeds the actor's own worlds.
+    #[command(subcommand)]
+    pub cmd: Option<Cmd>,
+    /// This actor's id (0-based); it seeds the actor's own worlds. Required to run an actor.
     #[arg(long)]
-    pub id: u32,
-    /// Stop after this many env steps (0 = run until stopped).
+    pub id: Option<u32>,
+    /// Stop after this many env steps, counting the actor's earlier incarnations (0 = never).
     #[arg(long, default_value_t = 0)]
     pub max_steps: u64,
     /// Where to write this actor's counters as JSON (default: <run dir>/stats/actor-<id>.json).
@@ -23,4 +25,10 @@ pub struct Cli {
     pub config: ConfigArgs,
     #[command(flatten)]
     pub log: LogArgs,
+}
+
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum Cmd {
+    /// Run a policy on held-out world seeds and write its success rate and mean steps.
+    Eval(crate::eval::EvalArgs),
 }

@@ -5,6 +5,7 @@ pub mod affordance;
 mod cli;
 mod env;
 mod episode;
+pub mod eval;
 mod fake_long;
 mod policy;
 mod run;
@@ -19,5 +20,9 @@ pub fn main() -> std::process::ExitCode {
     use clap::Parser;
     let cli = Cli::parse();
     common::telemetry::init("actor", &cli.log);
-    common::telemetry::exit_on_error(run(cli))
+    let result = match &cli.cmd {
+        Some(cli::Cmd::Eval(args)) => eval::eval(args),
+        None => run(cli),
+    };
+    common::telemetry::exit_on_error(result)
 }

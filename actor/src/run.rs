@@ -46,49 +46,50 @@ pub(crate) struct Actor {
 }
 
 pub fn run(cli: Cli) -> Result<()> {
-    let mut actor = Actor::new(&cli)?;
-    tracing::info!(actor = cli.id, task = %actor.cfg.world.task, prefix = actor.services.prefix(), "actor started");
+    let id = cli.id.context("--id K is required to run an actor (or use `actor eval`)")?;
+    let mut actor = Actor::new(&cli, id)?;
+    tracing::info!(actor = id, task = %actor.cfg.world.task, prefix = actor.services.prefix(), "actor started");
     while !actor.shutdown.requested() && !actor.budget_spent() {
-        let world_seed = actor.cfg.run.seed.wrapping_mul(1_000_003) ^ (u64::from(cli.id) << 40) ^ actor.stats.episodes;
+        let world_seed = actor.cfg.run.seed.wrapping_mul(1_000_003) ^ (u64::from(id) << 40) ^ actor.stats.episodes;
         actor.episode(world_seed)?;
     }
     actor.refresh();
     actor.save_state()?;
     write_json(&actor.stats_file, &actor.stats)?;
-    tracing::info!(actor = cli.id, steps = actor.stats.env_steps, sent_short = actor.stats.sent_short, "actor stopped");
+    tracing::info!(actor = id, steps = actor.stats.env_steps, sent_short = actor.stats.sent_short, "actor stopped");
     Ok(())
 }
 
 impl Actor {
-    fn new(cli: &Cli) -> Result<Self> {
+    fn new(cli: &Cli, id: u32) -> Result<Self> {
         let cfg = cli.config.load()?;
         let shutdown = Shutdown::install()?;
-        let stats_file = cli.stats_file.clone().unwrap_or_else(|| cfg.run.dir.join("stats").join(format!("actor-{}.json", cli.id)));
+        let stats_file = cli.stats_file.clone().unwrap_or_else(|| cfg.run.dir.join("stats").join(format!("actor-{}.json", id)));
         // A fresh incarnation id per process start keeps a restarted actor's episodes and sequence
         // numbers apart from those of the run it replaces.
         let incarnation = rand::rng().random::<u64>();
-        let services = Services::new(&format!("actor-{}", cli.id), &cfg.service_prefix(), cfg.actor.count, &cfg.transport)?;
-        let sender = services.tuple_sender(cli.id, incarnation, shutdown.clone())?;
+        let services = Services::new(&format!("actor-{}", id), &cfg.service_prefix(), cfg.actor.count, &cfg.transport)?;
+        let sender = services.tuple_sender(id, incarnation, shutdown.clone())?;
         let weights = services.weights_subscriber()?;
         let env = WorldEnv::new(&cfg.world)?;
         let client: Option<Box<dyn MapSource>> =
-            if cfg.actor.use_annotator { Some(Box::new(services.affordance_client(cli.id, env.task_index())?)) } else { None };
-        let state = cfg.run.dir.join("state").join(format!("actor-{}.json", cli.id));
+            if cfg.actor.use_annotator { Some(Box::new(services.affordance_client(id, env.task_index())?)) } else { None };
+        let state = cfg.run.dir.join("state").join(format!("actor-{}.json", id));
         let shaping = Shaping::new(client, state, &cfg, env.target_class());
-        let rng = rand::rngs::StdRng::seed_from_u64(cfg.run.seed ^ (u64::from(cli.id) << 32) ^ incarnation);
+        let rng = rand::rngs::StdRng::seed_from_u64(cfg.run.seed ^ (u64::from(id) << 32) ^ incarnation);
         let acting = Acting::new(&cfg);
         let prefill = cfg.learner.prefill_steps / cfg.actor.count as u64;
         let earlier_steps = shaping.state.env_steps;
-        let stats = ActorStats { actor: cli.id, incarnation, restored_threshold_samples: shaping.state.threshold.stats.count, ..Default::default() };
+        let stats = ActorStats { actor: id, incarnation, restored_threshold_samples: shaping.state.threshold.stats.count, ..Default::default() };
         if earlier_steps > 0 {
             let t = &shaping.state.threshold;
-            tracing::info!(actor = cli.id, earlier_steps, samples = t.stats.count, threshold = t.threshold(), "restored this actor's state");
+            tracing::info!(actor = id, earlier_steps, samples = t.stats.count, threshold = t.threshold(), "restored this actor's state");
         }
         let now = Instant::now();
         Ok(Self {
             use_maps: cfg.actor.use_annotator,
             cfg,
-            id: cli.id,
+            id: id,
             max_steps: cli.max_steps,
             services,
             sender,

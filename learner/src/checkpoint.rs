@@ -31,6 +31,8 @@ pub fn save(dir: &Path, agent: &Agent, env_steps: u64) -> Result<()> {
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp)?;
     agent.save(&tmp.join("agent.bin"))?;
+    // The policy alone (the blob the actors are sent), for evaluation without the learner.
+    std::fs::write(tmp.join(common::config::POLICY_FILE), agent.policy_weights()?)?;
     common::stats::write_json(&tmp.join("state.json"), &State { updates: agent.updates, env_steps })?;
     let old = parent.join(".checkpoint.old");
     let _ = std::fs::remove_dir_all(&old);

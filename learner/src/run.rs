@@ -28,7 +28,7 @@ pub fn serve(cli: Cli) -> Result<()> {
     let shutdown = Shutdown::install()?;
     let stats_file = cli.stats_file.clone().unwrap_or_else(|| cfg.run.dir.join("stats").join("learner.json"));
     let episodes_dir = cfg.run.dir.join("episodes");
-    let checkpoint_dir = cfg.run.dir.join("checkpoint");
+    let checkpoint_dir = cfg.run.checkpoint_dir();
     std::fs::create_dir_all(&cfg.run.dir).with_context(|| format!("cannot create run dir {}", cfg.run.dir.display()))?;
     std::fs::write(cfg.run.dir.join("config.toml"), cfg.to_toml())?;
 

@@ -65,6 +65,16 @@ pub struct WorldSection {
     pub fov_deg: f32,
 }
 
+/// The policy's weights alone in a checkpoint dir, in the broadcast format, for evaluation.
+pub const POLICY_FILE: &str = "policy.bin";
+
+impl RunConfig {
+    /// The learner's last checkpoint: agent, counters and [`POLICY_FILE`].
+    pub fn checkpoint_dir(&self) -> PathBuf {
+        self.dir.join("checkpoint")
+    }
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ActorConfig {
