@@ -33,16 +33,20 @@ pub fn serve(cli: Cli) -> Result<()> {
     std::fs::write(cfg.run.dir.join("config.toml"), cfg.to_toml())?;
 
     let shared = Arc::new(Shared { replay: Mutex::new(Replay::new(cfg.replay.capacity_steps)), counters: Default::default() });
+    let mut reloaded_steps = 0;
     if cli.reload || cli.resume {
         let mut replay = shared.replay.lock().expect("replay lock");
         let n = reload(&mut replay, &episodes_dir)?;
-        tracing::info!(episodes = n, steps = replay.num_steps(), "replay reloaded from MCAP");
+        reloaded_steps = replay.num_steps() as u64;
+        tracing::info!(episodes = n, steps = reloaded_steps, "replay reloaded from MCAP");
         drop(replay);
     }
     if cli.resume && checkpoint::exists(&checkpoint_dir) {
         let state = checkpoint::load_state(&checkpoint_dir)?;
-        shared.counters.env_steps.store(state.env_steps, Ordering::Relaxed);
-        tracing::info!(updates = state.updates, env_steps = state.env_steps, "resuming");
+        // Episodes that finished after the last checkpoint are on disk too: count their steps.
+        let env_steps = state.env_steps.max(reloaded_steps);
+        shared.counters.env_steps.store(env_steps, Ordering::Relaxed);
+        tracing::info!(updates = state.updates, env_steps, checkpoint_env_steps = state.env_steps, "resuming");
     }
     let mut services = Services::new("learner", &cfg.service_prefix(), cfg.actor.count, &cfg.transport)?;
     let mut rx = services.tuple_receiver()?;

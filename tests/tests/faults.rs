@@ -1,0 +1,106 @@
+//! The faults a long run meets, through `deploy/local.sh` itself: a random actor is killed with
+//! kill -9 several times (the supervisor restarts it each time), then the learner once (the run
+//! stops); `local.sh --resume` finishes the run, and the learner's step counter and replay hold
+//! every episode that was written to disk.
+
+use common::stats::{read_json, LearnerStats};
+use std::path::Path;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::Duration;
+use tests::{bin, wait_for, workspace_root};
+
+const T: Duration = Duration::from_secs(180);
+
+/// local.sh as a child; on drop it gets SIGTERM (it stops its processes) and then SIGKILL.
+struct Local(Child);
+
+impl Drop for Local {
+    fn drop(&mut self) {
+        // SAFETY: plain kill(2) of our own child.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        for _ in 0..200 {
+            if matches!(self.0.try_wait(), Ok(Some(_))) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn local(tmp: &Path, run: &Path, resume: bool) -> Local {
+    let log = std::fs::OpenOptions::new().create(true).append(true).open(tmp.join("local.log")).unwrap();
+    let mut cmd = Command::new(workspace_root().join("deploy/local.sh"));
+    cmd.args(["--actors", "2", "--preset", "tiny", "--no-annotator", "--steps", "3000", "--run-dir"]).arg(run);
+    if resume {
+        cmd.arg("--resume");
+    }
+    let child = cmd
+        .env("LSI_BIN_DIR", bin("actor").parent().unwrap())
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    Local(child)
+}
+
+fn pid(run: &Path, name: &str) -> Option<i32> {
+    std::fs::read_to_string(run.join("pids").join(format!("{name}.pid"))).ok()?.trim().parse().ok()
+}
+
+fn kill9(p: i32) {
+    // SAFETY: plain kill(2) of a process this test's child started.
+    assert_eq!(unsafe { libc::kill(p, libc::SIGKILL) }, 0, "kill -9 {p}");
+}
+
+fn finish(l: &mut Local, what: &str, log: impl Fn() -> String) -> ExitStatus {
+    wait_for(what, T, || l.0.try_wait().ok().flatten()).unwrap_or_else(|e| panic!("{e}\n{}", log()))
+}
+
+fn episodes_on_disk(run: &Path) -> serde_json::Value {
+    let out = Command::new(bin("learner")).arg("digest").arg(run.join("episodes")).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let log = || std::fs::read_to_string(tmp.path().join("local.log")).unwrap_or_default();
+    let received = |run: &Path| read_json::<LearnerStats>(&run.join("stats/learner.json")).map(|s| s.env_steps).unwrap_or(0);
+
+    let mut first = local(tmp.path(), &run, false);
+    let mut victim = 0u32;
+    for k in 1..=3 {
+        wait_for("the run to make progress", T, || (received(&run) > 300 * k).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
+        // A "random" actor, deterministic per round so a failure can be replayed.
+        victim = (victim + k as u32) % 2;
+        let name = format!("actor-{victim}");
+        let old = pid(&run, &name).expect("pid file");
+        kill9(old);
+        wait_for("the supervisor to restart the actor", T, || pid(&run, &name).filter(|&p| p != old)).unwrap_or_else(|e| panic!("{e}\n{}", log()));
+    }
+    wait_for("a learner checkpoint", T, || run.join("checkpoint/state.json").exists().then_some(())).unwrap();
+    kill9(pid(&run, "learner").expect("learner pid"));
+    let status = finish(&mut first, "local.sh to stop after the learner died", log);
+    assert!(!status.success(), "the run must stop when the learner dies\n{}", log());
+    let on_disk_before = episodes_on_disk(&run);
+
+    let mut second = local(tmp.path(), &run, true);
+    let status = finish(&mut second, "the resumed run to finish", log);
+    let text = log();
+    assert!(status.success(), "{text}");
+    assert_eq!(text.matches("restart #").count(), 3, "{text}");
+
+    let ls: LearnerStats = read_json(&run.join("stats/learner.json")).unwrap();
+    let on_disk = episodes_on_disk(&run);
+    // Every episode on disk is in the replay, and nothing else is: the digests agree.
+    assert_eq!(ls.replay_digest, on_disk["digest"].as_u64().unwrap(), "replay vs disk: {on_disk}");
+    assert_eq!(ls.replay_steps, on_disk["steps"].as_u64().unwrap());
+    assert!(on_disk["episodes"].as_u64() > on_disk_before["episodes"].as_u64(), "the resumed run added episodes");
+    assert!(ls.env_steps >= ls.replay_steps, "step counter {} < steps on disk {}", ls.env_steps, ls.replay_steps);
+    assert!(!run.join("pids").exists());
+}
