@@ -48,6 +48,7 @@ impl WorldEnv {
             render_width: cfg.render_width,
             render_height: cfg.render_height,
             fov_deg: cfg.fov_deg,
+            max_steps: (cfg.max_steps > 0).then_some(cfg.max_steps),
             ..world::WorldConfig::default()
         };
         let env = world::Env::new(task, wc).context("cannot build the world")?;

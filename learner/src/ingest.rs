@@ -11,15 +11,24 @@ pub struct Ingest {
     warned_bad: u64,
     /// Episodes begun mid-way (after a learner restart).
     pub fragments: u64,
+    /// The `stats.from` key of the last message's sender, kept so the hot path neither formats
+    /// nor allocates one per tuple.
+    key: String,
+    key_of: Option<(u32, u64)>,
 }
 
 impl Ingest {
     pub fn handle(&mut self, h: &TupleHeader, msg: Result<Received<'_>, DecodeError>, replay: &mut Replay) {
-        let from = self
-            .stats
-            .from
-            .entry(format!("{}-{:016x}", h.actor, h.incarnation))
-            .or_insert_with(|| ReceivedFrom { actor: h.actor, ..Default::default() });
+        if self.key_of != Some((h.actor, h.incarnation)) {
+            use std::fmt::Write;
+            self.key.clear();
+            let _ = write!(self.key, "{}-{:016x}", h.actor, h.incarnation);
+            self.key_of = Some((h.actor, h.incarnation));
+        }
+        if !self.stats.from.contains_key(&self.key) {
+            self.stats.from.insert(self.key.clone(), ReceivedFrom { actor: h.actor, ..Default::default() });
+        }
+        let from = self.stats.from.get_mut(&self.key).expect("inserted above");
         // One publisher's messages arrive in order, so a seq below the expected one is a repeat.
         if h.seq < from.next_seq {
             from.duplicates += 1;

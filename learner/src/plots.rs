@@ -4,10 +4,14 @@ use common::metrics::{plot, Figure};
 use std::path::Path;
 
 fn figure(title: &str, file: &str, names: &[&str]) -> Figure {
+    kind_figure("train", title, file, names)
+}
+
+fn kind_figure(kind: &str, title: &str, file: &str, names: &[&str]) -> Figure {
     Figure {
         title: title.into(),
         file: file.into(),
-        series: names.iter().map(|n| ("train".to_string(), n.to_string())).collect(),
+        series: names.iter().map(|n| (kind.to_string(), n.to_string())).collect(),
         ema: Some(0.9),
     }
 }
@@ -23,5 +27,18 @@ pub fn draw(run_dir: &Path) {
     ];
     if let Err(e) = plot(&run_dir.join("metrics"), &run_dir.join("plots"), &figures) {
         tracing::warn!("could not draw the plots: {e:#}");
+    }
+    // Episode outcomes against env steps (written by the episode writer).
+    let episodes = [
+        kind_figure("episode", "Success rate (EMA over episodes)", "success.png", &["success"]),
+        kind_figure("episode", "Episode returns", "returns.png", &["return", "shaping_return"]),
+        kind_figure("episode", "Jump frequency (share of steps with a jump flag)", "jump_frequency.png", &["jump_frequency"]),
+        kind_figure("episode", "Δ′ labels of resolved pairs (mean per episode)", "delta_labels.png", &["delta_label_mean"]),
+    ];
+    let dir = crate::writer::episode_metrics_dir(run_dir);
+    if dir.join(common::metrics::JSONL_NAME).exists() {
+        if let Err(e) = plot(&dir, &run_dir.join("plots"), &episodes) {
+            tracing::warn!("could not draw the episode plots: {e:#}");
+        }
     }
 }

@@ -51,7 +51,7 @@ pub fn serve(cli: Cli) -> Result<()> {
     let mut services = Services::new("learner", &cfg.service_prefix(), cfg.actor.count, &cfg.transport)?;
     let mut rx = services.tuple_receiver()?;
     let mut weights = services.weights_publisher()?;
-    let writer = if cfg.learner.save_episodes { Some(EpisodeWriter::start(episodes_dir.clone())?) } else { None };
+    let writer = if cfg.learner.save_episodes { Some(EpisodeWriter::start(episodes_dir.clone(), crate::writer::episode_metrics_dir(&cfg.run.dir))?) } else { None };
     let mut ingest = Ingest::default();
 
     let (weights_tx, weights_rx) = mpsc::channel();
@@ -92,9 +92,10 @@ pub fn serve(cli: Cli) -> Result<()> {
             let after = ingest.stats.from.values().map(|f| f.short).sum::<u64>();
             shared.counters.env_steps.fetch_add(after - before, Ordering::Relaxed);
             if let Some(w) = &writer {
+                let steps = shared.counters.env_steps.load(Ordering::Relaxed);
                 for id in replay.take_finished() {
                     if let Some(ep) = replay.export_episode(id) {
-                        w.submit(ep)?;
+                        w.submit(ep, steps)?;
                     }
                 }
             }
@@ -139,9 +140,10 @@ pub fn serve(cli: Cli) -> Result<()> {
     let mut replay = shared.replay.lock().expect("replay lock");
     while rx.drain(DRAIN_BATCH, |h, m| ingest.handle(h, m, &mut replay))? > 0 {}
     if let Some(w) = writer {
+        let steps = shared.counters.env_steps.load(Ordering::Relaxed);
         for id in replay.take_finished().into_iter().chain(replay.in_progress().collect::<Vec<_>>()) {
             if let Some(ep) = replay.export_episode(id) {
-                w.submit(ep)?;
+                w.submit(ep, steps)?;
             }
         }
         ingest.stats.episodes_written = w.finish()?;

@@ -63,6 +63,8 @@ pub struct WorldSection {
     pub render_width: usize,
     pub render_height: usize,
     pub fov_deg: f32,
+    /// Episode length limit; 0 = the task's own (the paper's: 1000, iron 2000).
+    pub max_steps: u32,
 }
 
 /// The policy's weights alone in a checkpoint dir, in the broadcast format, for evaluation.
@@ -255,6 +257,7 @@ impl Default for Config {
                 render_width: 256,
                 render_height: 160,
                 fov_deg: 70.0,
+                max_steps: 0,
             },
             actor: ActorConfig {
                 count: 1,
