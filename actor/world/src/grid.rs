@@ -80,6 +80,12 @@ impl World {
         unsafe { *self.tops[level].get_unchecked(i) }
     }
 
+    /// Level 0 of the heights: one more than the highest block per column, index `x*sz + z`.
+    #[inline]
+    pub(crate) fn column_tops(&self) -> &[f32] {
+        &self.tops[0]
+    }
+
     #[inline]
     pub fn max_top(&self) -> i32 {
         self.max_top

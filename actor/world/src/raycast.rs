@@ -22,133 +22,237 @@ pub struct Hit {
 /// First non-air cell along `o + t·d` (unit `d` for distances in blocks). Water is transparent
 /// when `through_water` (the eye is under water). Returns None when the ray leaves the world or
 /// passes `max_t`; cells below the world are bedrock.
-pub static ST: [std::sync::atomic::AtomicU64; 10] = [const { std::sync::atomic::AtomicU64::new(0) }; 10];
-#[inline(always)] fn st(i: usize) { ST[i].fetch_add(1, std::sync::atomic::Ordering::Relaxed); }
 pub fn trace(world: &World, o: [f32; 3], d: [f32; 3], max_t: f32, through_water: bool) -> Option<Hit> {
-    let (sx, sz, sh) = (world.sx as i32, world.sz as i32, world.h as i32);
-    let step = [sign(d[0]), sign(d[1]), sign(d[2])];
-    let (mut cx, cy0, mut cz) = (floor_i(o[0]), floor_i(o[1]), floor_i(o[2]));
-    let top_all = world.max_top();
-    if cx < 0 || cz < 0 || cx >= sx || cz >= sz || cy0 >= sh || (cy0 > top_all && step[1] >= 0) {
-        return None;
+    Tracer::new(world, o, max_t, through_water).trace(d)
+}
+
+/// Casts many rays from one eye (a frame): what depends only on the eye is done once.
+pub struct Tracer<'w> {
+    world: &'w World,
+    o: [f32; 3],
+    max_t: f32,
+    see_through: Block,
+    /// The eye's cell.
+    c0: [i32; 3],
+    /// The eye is inside the world's x–z box and below its top.
+    inside: bool,
+    /// One more than the highest block anywhere.
+    above_all: f32,
+    /// Distances along each axis from the eye to the low and high faces of its cell.
+    to_low: [f32; 3],
+    to_high: [f32; 3],
+}
+
+impl<'w> Tracer<'w> {
+    pub fn new(world: &'w World, o: [f32; 3], max_t: f32, through_water: bool) -> Tracer<'w> {
+        let c0 = [floor_i(o[0]), floor_i(o[1]), floor_i(o[2])];
+        let inside = c0[0] >= 0 && c0[2] >= 0 && c0[0] < world.sx as i32 && c0[2] < world.sz as i32 && c0[1] < world.h as i32;
+        Tracer {
+            world,
+            o,
+            max_t,
+            see_through: if through_water { blocks::WATER } else { blocks::AIR },
+            c0,
+            inside,
+            above_all: (world.max_top() + 1) as f32,
+            to_low: [c0[0] as f32 - o[0], c0[1] as f32 - o[1], c0[2] as f32 - o[2]],
+            to_high: [(c0[0] + 1) as f32 - o[0], (c0[1] + 1) as f32 - o[1], (c0[2] + 1) as f32 - o[2]],
+        }
     }
-    if cy0 < 0 {
-        return Some(Hit { t: 0.0, block: blocks::BEDROCK, cell: [cx, cy0, cz], axis: 3, step: step[2] });
+
+    pub fn eye(&self) -> [f32; 3] {
+        self.o
     }
-    let inv = [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]];
-    let see_through = if through_water { blocks::WATER } else { blocks::AIR };
-    let above_all = (top_all + 1) as f32;
-    let cells = world.raw();
-    let mut t = 0.0f32;
-    // Axis crossed to enter the current column, 3 in the eye's column.
-    let mut axis = 3usize;
-    let mut level = 0usize;
-    // Every pass moves to the next column group or one level finer (at most twice per group),
-    // so this bounds a ray; it turns any rounding corner case into "sky", never a hang.
-    let mut budget = 3 * (sx + sz) + 16;
-    st(0);
-    loop {
-        budget -= 1;
-        if budget < 0 {
+
+    #[inline]
+    pub fn trace(&self, d: [f32; 3]) -> Option<Hit> {
+        let (world, o, max_t) = (self.world, self.o, self.max_t);
+        let step = [sign(d[0]), sign(d[1]), sign(d[2])];
+        let [mut cx, cy0, mut cz] = self.c0;
+        if !self.inside || (cy0 >= self.above_all as i32 && step[1] >= 0) {
             return None;
         }
-        let size = 1i32 << LEVEL_SHIFTS[level];
-        let (kx, kz) = (cx & !(size - 1), cz & !(size - 1));
-        let tex = exit_t(step[0], kx, size, o[0], inv[0]);
-        let tez = exit_t(step[2], kz, size, o[2], inv[2]);
-        let (t_exit, exit_axis) = if tez < tex { (tez, 2) } else { (tex, 0) };
-        let t_exit = t_exit.max(t);
-        // Nothing past max_t matters; capping also keeps heights finite for vertical rays.
-        let t_end = t_exit.min(max_t);
-        let y_enter = o[1] + d[1] * t;
-        let y_leave = o[1] + d[1] * t_end;
-        let y_low = if step[1] < 0 { y_leave } else { y_enter };
-        let top = world.top_above(level, cx, cz);
-        st(1 + level);
-        if y_low < top {
-            if level > 0 {
-                level -= 1;
-                continue;
-            }
-            // One column, cells in ray order between the heights where the ray enters and
-            // leaves it, skipping the air above the column's top.
-            let base = world.index(cx, 0, cz); st(4);
-            let cy_in = floor_i(y_enter);
-            let top_cell = top as i32 - 1;
-            let hit = |y: i32, plane: f32| -> Option<Hit> {
-                st(5); let b = if y < 0 {
-                    blocks::BEDROCK
-                } else {
-                    debug_assert!(y < sh && base + (y as usize) < cells.len());
-                    // SAFETY: 0 <= y <= top_cell < sh and (cx, cz) is in the world, so the
-                    // index is inside the column.
-                    unsafe { *cells.get_unchecked(base + y as usize) }
-                };
-                if b == blocks::AIR || b == see_through {
-                    return None;
-                }
-                let (th, ax) = if y == cy_in { (t, axis) } else { ((plane - o[1]) * inv[1], 1) };
-                Some(Hit { t: th, block: b, cell: [cx, y, cz], axis: ax, step: if ax < 3 { step[ax] } else { 0 } })
-            };
-            let found = if step[1] < 0 {
-                let y_end = floor_i(y_leave).max(-1);
-                let mut y = cy_in.min(top_cell);
-                loop {
-                    if y < y_end {
-                        break None;
-                    }
-                    if let Some(h) = hit(y, (y + 1) as f32) {
-                        break Some(h);
-                    }
-                    y -= 1;
-                }
-            } else {
-                let y_end = floor_i(y_leave).min(top_cell);
-                let mut y = cy_in;
-                loop {
-                    if y > y_end {
-                        break None;
-                    }
-                    if let Some(h) = hit(y, y as f32) {
-                        break Some(h);
-                    }
-                    y += 1;
-                }
-            };
-            if let Some(h) = found { st(6);
-                return (h.t <= max_t).then_some(h);
-            }
-        } else if step[1] >= 0 && y_low >= above_all {
-            // Rising above every block: nothing more to hit.
-            return None;
+        if cy0 < 0 {
+            return Some(Hit { t: 0.0, block: blocks::BEDROCK, cell: self.c0, axis: 3, step: step[2] });
         }
-        // Nothing in this group along the ray: go to the next one.
-        if t_exit > max_t {
-            return None;
-        }
-        let (ox, oz) = (cx, cz);
-        if exit_axis == 0 {
-            cx = if step[0] > 0 { kx + size } else { kx - 1 };
-            cz = cross(o[2], d[2], t_exit, step[2], cz, kz, size);
-            if cx < 0 || cx >= sx {
+        let ray = Ray { o, d, inv: [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]], step, max_t, falling: step[1] < 0, above_all: self.above_all };
+        let (sx, sz) = (world.sx as i32, world.sz as i32);
+        let (cells, tops, h) = (world.raw(), world.column_tops(), world.h);
+        let see_through = self.see_through;
+        // Column index steps along x and z.
+        let dcol = [step[0] as isize * world.sz as isize, step[2] as isize];
+        let dt = [ray.inv[0].abs(), ray.inv[2].abs()];
+        let first_exit = |a: usize| {
+            let to = if step[a] > 0 { self.to_high[a] } else { self.to_low[a] };
+            if step[a] == 0 { f32::INFINITY } else { to * ray.inv[a] }
+        };
+        let (mut tx, mut tz) = (first_exit(0), first_exit(2));
+        let mut col = (cx as usize * world.sz + cz as usize) as isize;
+        let mut t = 0.0f32;
+        let mut y_enter = o[1];
+        // Axis crossed to enter the current column, 3 in the eye's column.
+        let mut axis = 3usize;
+        // Every column moves the ray on, so this bounds it; it turns any rounding corner case
+        // into "sky", never a hang.
+        let mut budget = 2 * (sx + sz) + 16;
+        loop {
+            budget -= 1;
+            if budget < 0 {
                 return None;
             }
+            let via_z = tz < tx;
+            let t_exit = fmax(if via_z { tz } else { tx }, t);
+            // Nothing past max_t matters; capping also keeps heights finite for vertical rays.
+            let y_leave = o[1] + d[1] * fmin(t_exit, max_t);
+            let y_low = if ray.falling { y_leave } else { y_enter };
+            debug_assert!(col as usize == cx as usize * world.sz + cz as usize && (col as usize) < tops.len());
+            // SAFETY: (cx, cz) is inside the world here (checked on entry and after every move)
+            // and `col` is its column index.
+            let top = unsafe { *tops.get_unchecked(col as usize) };
+            if y_low < top {
+                let found = scan(cells, col as usize * h, top, y_enter, y_leave, see_through, &ray, t, axis);
+                if let Some((y, t_hit, ax, b)) = found {
+                    return (t_hit <= max_t).then_some(Hit { t: t_hit, block: b, cell: [cx, y, cz], axis: ax, step: if ax < 3 { step[ax] } else { 0 } });
+                }
+            } else if !ray.falling && y_low >= ray.above_all {
+                // Rising above every block: nothing more to hit.
+                return None;
+            }
+            if t_exit > max_t {
+                return None;
+            }
+            let (ox, oz) = (cx, cz);
+            // Written as selects: which axis the ray leaves by is not predictable.
+            cx += if via_z { 0 } else { step[0] };
+            cz += if via_z { step[2] } else { 0 };
+            tx = if via_z { tx } else { tx + dt[0] };
+            tz = if via_z { tz + dt[1] } else { tz };
+            col += if via_z { dcol[1] } else { dcol[0] };
+            if (cx as u32 >= sx as u32) | (cz as u32 >= sz as u32) {
+                return None;
+            }
+            t = t_exit;
+            y_enter = y_leave;
+            axis = if via_z { 2 } else { 0 };
+            // In a new 4×4 group whose top is below the ray: try crossing whole groups.
+            if ((cx ^ ox) | (cz ^ oz)) >> LEVEL_SHIFTS[1] != 0 && y_enter >= world.top_above(1, cx, cz) {
+                let moved = ray.skip_groups(world, &mut cx, &mut cz, &mut t, &mut axis)?;
+                if moved {
+                    y_enter = o[1] + d[1] * t;
+                    tx = exit_t(step[0], cx, 1, o[0], ray.inv[0]);
+                    tz = exit_t(step[2], cz, 1, o[2], ray.inv[2]);
+                    col = (cx as usize * world.sz + cz as usize) as isize;
+                }
+            }
+        }
+    }
+}
+
+/// Cells of one column (index of y = 0: `base`) in ray order between the heights where the ray
+/// enters and leaves it, skipping the air above the column's top (`top` is one more than its
+/// highest block). Returns the first that stops the ray: y, distance, axis crossed, block.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn scan(cells: &[Block], base: usize, top: f32, y_enter: f32, y_leave: f32, see_through: Block, ray: &Ray, t: f32, axis: usize) -> Option<(i32, f32, usize, Block)> {
+    let top_cell = top as i32 - 1;
+    let solid = |y: i32| -> Option<Block> {
+        let b = if y < 0 {
+            blocks::BEDROCK
         } else {
-            cz = if step[2] > 0 { kz + size } else { kz - 1 };
-            cx = cross(o[0], d[0], t_exit, step[0], cx, kx, size);
-            if cz < 0 || cz >= sz {
+            debug_assert!(base + (y as usize) < cells.len());
+            // SAFETY: callers keep 0 <= y <= top_cell < world height; `base` is a column.
+            unsafe { *cells.get_unchecked(base + y as usize) }
+        };
+        (b != blocks::AIR && b != see_through).then_some(b)
+    };
+    // The cell the ray enters the column in was entered through its side (or holds the eye);
+    // the others through a horizontal face. Cell y is on the ray while y + 1 > y_leave
+    // (falling) or y <= y_leave (rising), the float form of comparing with floor(y_leave).
+    if ray.falling {
+        // Entering above the top, the first cell met is the top one, through its top face.
+        let (mut y, cy_in) = if y_enter >= top { (top_cell, i32::MAX) } else { (floor_i(y_enter), floor_i(y_enter)) };
+        // Below the world is bedrock, which stops every ray, so this ends by y = -1.
+        while (y + 1) as f32 > y_leave {
+            if let Some(b) = solid(y) {
+                return Some(if y == cy_in { (y, t, axis, b) } else { (y, ((y + 1) as f32 - ray.o[1]) * ray.inv[1], 1, b) });
+            }
+            y -= 1;
+        }
+    } else {
+        let cy_in = floor_i(y_enter);
+        let mut y = cy_in;
+        while y <= top_cell && y as f32 <= y_leave {
+            if let Some(b) = solid(y) {
+                return Some(if y == cy_in { (y, t, axis, b) } else { (y, (y as f32 - ray.o[1]) * ray.inv[1], 1, b) });
+            }
+            y += 1;
+        }
+    }
+    None
+}
+
+/// Per-ray constants.
+struct Ray {
+    o: [f32; 3],
+    d: [f32; 3],
+    inv: [f32; 3],
+    step: [i32; 3],
+    max_t: f32,
+    falling: bool,
+    above_all: f32,
+}
+
+impl Ray {
+    /// From column (cx, cz) at distance t, crosses 4×4 and 16×16 column groups that lie wholly
+    /// below the ray. Returns whether it moved, or None when the ray is done (past max_t, out
+    /// of the world, above every block).
+    fn skip_groups(&self, world: &World, cx: &mut i32, cz: &mut i32, t: &mut f32, axis: &mut usize) -> Option<bool> {
+        let (o, d, step) = (self.o, self.d, self.step);
+        let mut level = 1usize;
+        let mut moved = false;
+        loop {
+            let size = 1i32 << LEVEL_SHIFTS[level];
+            let (kx, kz) = (*cx & !(size - 1), *cz & !(size - 1));
+            let top = world.top_above(level, *cx, *cz);
+            let y_enter = o[1] + d[1] * *t;
+            let clear = y_enter >= top && {
+                let tex = exit_t(step[0], kx, size, o[0], self.inv[0]);
+                let tez = exit_t(step[2], kz, size, o[2], self.inv[2]);
+                let t_exit = fmax(fmin(tex, tez), *t);
+                !self.falling || o[1] + d[1] * fmin(t_exit, self.max_t) >= top
+            };
+            if !clear {
+                if level == 2 {
+                    level = 1;
+                    continue;
+                }
+                return Some(moved);
+            }
+            if !self.falling && y_enter >= self.above_all {
                 return None;
             }
-        }
-        if cx >= sx || cz >= sz {
-            return None;
-        }
-        t = t_exit;
-        axis = exit_axis;
-        // A coarser level is worth a look only once the ray is in a new group of it (the one
-        // just left had blocks in the ray's way).
-        while level < 2 && ((cx ^ ox) | (cz ^ oz)) >> LEVEL_SHIFTS[level + 1] != 0 {
-            level += 1;
+            let tex = exit_t(step[0], kx, size, o[0], self.inv[0]);
+            let tez = exit_t(step[2], kz, size, o[2], self.inv[2]);
+            let (t_exit, exit_axis) = if tez < tex { (tez, 2) } else { (tex, 0) };
+            let t_exit = fmax(t_exit, *t);
+            if t_exit > self.max_t {
+                return None;
+            }
+            let (ox, oz) = (*cx, *cz);
+            if exit_axis == 0 {
+                *cx = if step[0] > 0 { kx + size } else { kx - 1 };
+                *cz = cross(o[2], d[2], t_exit, step[2], *cz, kz, size);
+            } else {
+                *cz = if step[2] > 0 { kz + size } else { kz - 1 };
+                *cx = cross(o[0], d[0], t_exit, step[0], *cx, kx, size);
+            }
+            if *cx < 0 || *cz < 0 || *cx >= world.sx as i32 || *cz >= world.sz as i32 {
+                return None;
+            }
+            *t = t_exit;
+            *axis = exit_axis;
+            moved = true;
+            level = if ((*cx ^ ox) | (*cz ^ oz)) >> LEVEL_SHIFTS[2] != 0 { 2 } else { 1 };
         }
     }
 }
@@ -180,6 +284,18 @@ fn cross(o: f32, d: f32, t: f32, step: i32, c: i32, k: i32, size: i32) -> i32 {
     }
 }
 
+/// `max` without NaN handling: distances here are never NaN (a zero direction component gives
+/// an infinite exit distance, never 0·∞).
+#[inline]
+fn fmax(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+#[inline]
+fn fmin(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
 /// `floor` without a libm call (the x86-64 baseline has no rounding instruction).
 #[inline]
 pub(crate) fn floor_i(x: f32) -> i32 {
@@ -189,11 +305,5 @@ pub(crate) fn floor_i(x: f32) -> i32 {
 
 #[inline]
 fn sign(x: f32) -> i32 {
-    if x > 0.0 {
-        1
-    } else if x < 0.0 {
-        -1
-    } else {
-        0
-    }
+    (x > 0.0) as i32 - (x < 0.0) as i32
 }

@@ -1,5 +1,6 @@
-//! CPU first-person renderer: one ray per pixel (`raycast::trace`, which skips the air above
-//! column groups) that stops at the view distance, procedural textures with distance-picked mips, face shading,
+//! CPU first-person renderer: one ray per pixel (`raycast::Tracer`, which skips the air above
+//! the terrain column by column) that stops at the view distance, procedural textures with
+//! distance-picked mips, face shading,
 //! sky gradient and distance fog; then sheep box models over the pixels their screen box covers.
 //! Writes RGB, semantic class and depth for the same pixels into a reused [`Frame`].
 
@@ -7,7 +8,7 @@ use crate::blocks;
 use crate::entities::Sheep;
 use crate::grid::World;
 use crate::raycast::floor_i;
-pub use crate::raycast::{trace, Hit};
+pub use crate::raycast::{trace, Hit, Tracer};
 use crate::semantic;
 use crate::texture::{self, Textures, FACE_BOTTOM, FACE_SIDE, FACE_TOP, LEVELS};
 
@@ -61,6 +62,7 @@ pub fn basis(yaw: f32, pitch: f32) -> ([f32; 3], [f32; 3], [f32; 3]) {
     (f, r, u)
 }
 
+#[inline]
 fn frac(x: f32) -> f32 {
     x - floor_i(x) as f32
 }
@@ -118,25 +120,36 @@ impl Renderer {
         let max_t = if in_water { UNDERWATER_VIEW } else { self.view_distance };
         let fog_start = if in_water { 0.0 } else { 0.4 * max_t };
         let fog_scale = 1.0 / (max_t - fog_start);
-        for (p, ray) in self.rays.iter().enumerate() {
-            let d = to_world(*ray, f, r, u);
-            let sky = sky_colour(d[1], in_water);
-            let (colour, class, depth) = match trace(world, eye, d, max_t, in_water) {
-                None => (sky, semantic::SKY, max_t),
-                Some(hit) => {
-                    let texel = self.shade_block(&hit, eye, d);
-                    let fog = ((hit.t - fog_start) * fog_scale).clamp(0.0, 1.0);
-                    (mix(texel, sky, fog), hit.block, hit.t)
-                }
-            };
-            out.rgb[p * 3] = colour[0] as u8;
-            out.rgb[p * 3 + 1] = colour[1] as u8;
-            out.rgb[p * 3 + 2] = colour[2] as u8;
-            out.semantic[p] = class;
-            out.depth[p] = depth;
-        }
+        let fog = Fog { max_t, start: fog_start, scale: fog_scale, in_water };
+        let tracer = Tracer::new(world, eye, max_t, in_water);
+        self.pixels(&tracer, (f, r, u), &fog, out);
         for s in sheep {
             self.draw_sheep(s, cam, (f, r, u), in_water, max_t, fog_start, out);
+        }
+    }
+
+    /// Traces and shades every pixel (sheep come after).
+    fn pixels(&self, tracer: &Tracer, (f, r, u): ([f32; 3], [f32; 3], [f32; 3]), fog: &Fog, out: &mut Frame) {
+        let eye = tracer.eye();
+        let pixels = self.rays.iter().zip(out.rgb.chunks_exact_mut(3)).zip(out.semantic.iter_mut().zip(out.depth.iter_mut()));
+        for ((ray, rgb), (class, depth)) in pixels {
+            let d = to_world(*ray, f, r, u);
+            let (colour, c, t) = match tracer.trace(d) {
+                None => (sky_colour(d[1], fog.in_water), semantic::SKY, fog.max_t),
+                Some(hit) => {
+                    let texel = self.shade_block(&hit, eye, d);
+                    let k = ((hit.t - fog.start) * fog.scale).clamp(0.0, 1.0);
+                    // Mixing with weight 0 returns the texel exactly: the sky is only needed in fog.
+                    let colour = if k > 0.0 { mix(texel, sky_colour(d[1], fog.in_water), k) } else { texel };
+                    (colour, hit.block, hit.t)
+                }
+            };
+            // Colours are in 0..=255 by construction, so the plain integer cast is exact.
+            rgb[0] = colour[0] as i32 as u8;
+            rgb[1] = colour[1] as i32 as u8;
+            rgb[2] = colour[2] as i32 as u8;
+            *class = c;
+            *depth = t;
         }
     }
 
@@ -232,6 +245,14 @@ impl Renderer {
             }
         }
     }
+}
+
+/// View-distance fog of one frame.
+struct Fog {
+    max_t: f32,
+    start: f32,
+    scale: f32,
+    in_water: bool,
 }
 
 /// Camera-space direction (x right, y up, z forward) in world space.
