@@ -33,6 +33,12 @@ pub enum Cmd {
         #[arg(long)]
         run_dir: PathBuf,
     },
+    /// Draw the world model before and after a jumpy transition (a recorded long-term tuple),
+    /// from the run's checkpoint: <run dir>/plots/imagination.png unless --out.
+    Strip {
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Load a directory of MCAP episodes into a replay and print its digest and size as JSON.
     Digest {
         /// Directory holding *.mcap episodes (e.g. <run dir>/episodes).

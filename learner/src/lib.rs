@@ -7,6 +7,7 @@ mod ingest;
 mod plots;
 mod run;
 mod status;
+mod strip;
 mod train;
 mod writer;
 pub mod replay;
@@ -24,5 +25,9 @@ pub fn main() -> std::process::ExitCode {
         Some(Cmd::Digest { dir }) => run::digest(&dir),
         Some(Cmd::CheckConfig) => cli.config.load().map(|c| print!("{}", c.to_toml())).map_err(Into::into),
         Some(Cmd::Status { run_dir }) => status::print(&run_dir),
+        Some(Cmd::Strip { out }) => cli.config.load().map_err(Into::into).and_then(|c| {
+            let out = out.unwrap_or_else(|| c.run.dir.join("plots").join("imagination.png"));
+            strip::draw(&c, &out)
+        }),
     })
 }
