@@ -62,3 +62,29 @@ fn missing_libtorch() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("libtorch not found at /nonexistent/libtorch"), "{err}");
 }
+
+#[test]
+fn actor_modes_name_what_is_missing() {
+    let run = Run::new("badactor", 1);
+    fails_with(&run, "actor", &[], &["--id"]);
+    fails_with(&run, "actor", &["--id", "0", "--set", "actor.zoom_rule=\"sometimes\""], &["actor.zoom_rule", "sometimes"]);
+    let missing = run.path().join("no-such-run");
+    let out = Command::new(tests::bin("actor")).args(["eval", "--run-dir"]).arg(&missing).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && !err.contains("panicked"), "{err}");
+    assert!(err.lines().any(|l| l.starts_with("error") && l.contains("no-such-run") && l.contains("config")), "{err}");
+}
+
+#[test]
+fn local_sh_refuses_bad_flags() {
+    for (args, needle) in [
+        (vec!["--actors", "zero"], "--actors"),
+        (vec!["--resume"], "--resume"),
+        (vec!["--bogus"], "--bogus"),
+    ] {
+        let out = Command::new(workspace_root().join("deploy/local.sh")).args(&args).env("LSI_BIN_DIR", "/nonexistent").output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
