@@ -30,8 +30,10 @@ fn main() {
     println!("|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     let senders: Vec<usize> = std::env::var("LSI_BENCH_SENDERS").ok().map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect()).unwrap_or(vec![1, 2, 4]);
+    // LSI_BENCH_TRANSPORTS=iceoryx2 runs one side only, e.g. to profile it.
+    let transports: Vec<String> = std::env::var("LSI_BENCH_TRANSPORTS").map(|v| v.split(',').map(str::to_owned).collect()).unwrap_or(vec!["iceoryx2".into(), "uds".into()]);
     for &n in &senders {
-        for t in ["iceoryx2", "uds"] {
+        for t in transports.iter().map(String::as_str) {
             let r = run(t, n, tuples);
             println!(
                 "| {t} | {n} | {:.0} | {:.0} | {:.0} % | {:.1} |",
@@ -44,8 +46,8 @@ fn main() {
         }
     }
     for &n in &senders {
-        let ice = &rows.iter().find(|(t, m, _)| *t == "iceoryx2" && *m == n).unwrap().2;
-        let uds = &rows.iter().find(|(t, m, _)| *t == "uds" && *m == n).unwrap().2;
+        let row = |name: &str| rows.iter().find(|(t, m, _)| *t == name && *m == n).map(|r| &r.2);
+        let (Some(ice), Some(uds)) = (row("iceoryx2"), row("uds")) else { continue };
         println!(
             "{n} sender(s): iceoryx2/uds rate {:.2}×, learner CPU per tuple {:.2}×",
             ice.rate / uds.rate,

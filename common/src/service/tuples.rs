@@ -175,17 +175,24 @@ impl TupleReceiver {
     }
 }
 
-/// What a receive loop does when it found nothing: spin a little for latency, then sleep so an
-/// idle receiver costs no CPU. At 200 µs the actors' queues (hundreds of tuples each) never fill.
+/// What a receive loop does when it found nothing: sleep at once, and longer while nothing keeps
+/// coming. A spin before sleeping buys latency the learner has no use for (tuples only feed the
+/// replay) and, with tuples arriving every few microseconds, catches each next one in time and so
+/// never sleeps: the receiver then burns a core to take tuples one by one. Sleeping instead lets
+/// them queue and be taken in batches, with one wake-up per batch. The first sleep is short
+/// enough that even a fast actor's queue (hundreds of tuples) cannot fill before the next drain;
+/// an idle learner backs off to [`IDLE_MAX_SLEEP`], a few hundred wake-ups a second.
 pub fn idle(spins: &mut u32, got: usize) {
     if got > 0 {
         *spins = 0;
         return;
     }
-    *spins += 1;
-    if *spins > 64 {
-        std::thread::sleep(Duration::from_micros(200));
-    } else {
-        std::hint::spin_loop();
-    }
+    let sleep = IDLE_FIRST_SLEEP.saturating_mul(1 << (*spins).min(8)).min(IDLE_MAX_SLEEP);
+    *spins = spins.saturating_add(1);
+    std::thread::sleep(sleep);
 }
+
+/// The first sleep of [`idle`] after tuples stopped coming.
+const IDLE_FIRST_SLEEP: Duration = Duration::from_micros(100);
+/// The longest: a 256-tuple queue takes longer than this to fill even at 500,000 tuples/s.
+const IDLE_MAX_SLEEP: Duration = Duration::from_micros(400);
