@@ -33,9 +33,13 @@ impl Actor {
 
     /// a ~ π(·|s), i64 [..].
     pub fn sample(&self, feat: &Tensor) -> Tensor {
-        let lp = self.log_probs(feat);
-        let shape = lp.size();
-        lp.exp().reshape([-1, ACTIONS]).multinomial(1, true).reshape(&shape[..shape.len() - 1])
+        Self::sample_from(&self.log_probs(feat))
+    }
+
+    /// a ~ exp(log_probs) for log-probs [.., 12] already computed.
+    pub fn sample_from(log_probs: &Tensor) -> Tensor {
+        let shape = log_probs.size();
+        log_probs.exp().reshape([-1, ACTIONS]).multinomial(1, true).reshape(&shape[..shape.len() - 1])
     }
 
     /// argmax π(·|s) (greedy evaluation).
@@ -141,7 +145,11 @@ impl Behaviour {
 
     /// Targets of one imagined batch: (returns [H,M], values [L,M], weights [L,M]).
     pub fn targets(&self, twohot: &TwoHot, im: &Imagined) -> (Tensor, Tensor, Tensor) {
-        let value = twohot.mean(&self.critic.head.forward(&im.feat));
+        self.targets_from(twohot.mean(&self.critic.head.forward(&im.feat)), im)
+    }
+
+    /// [`Behaviour::targets`] from critic values [L, M] already computed.
+    fn targets_from(&self, value: Tensor, im: &Imagined) -> (Tensor, Tensor, Tensor) {
         let h = im.g.size()[0];
         let cont = 1.0 - im.end.narrow(0, 1, h);
         let ret = lambda_return(&im.g, &im.delta, &cont, &value, self.cfg.gamma, self.cfg.lambda);
@@ -152,21 +160,23 @@ impl Behaviour {
     /// One actor-critic update from the (detached) start states. Returns [`BEH_TERMS`] as 0-d tensors.
     pub fn update(&mut self, wm: &WorldModel, start: &LatentState) -> Vec<Tensor> {
         self.update_slow();
-        let (im, ret, value, w) = tch::no_grad(|| {
-            let im = imagine(wm, &self.actor, start, self.settings());
-            let (ret, value, w) = self.targets(&wm.twohot, &im);
-            (im, ret, value, w)
-        });
+        // Only the actor's log-probs keep a graph through imagination (the world model runs
+        // without one): the actor loss reuses them instead of a second actor pass.
+        let im = imagine(wm, &self.actor, start, self.settings());
+        // One critic pass over all L states, with grad: detached it gives the values of the
+        // targets, its first H rows the critic loss (the critic is unchanged in between).
+        let c_logits = self.critic.head.forward(&im.feat);
+        let (ret, value, w) = tch::no_grad(|| self.targets_from(wm.twohot.mean(&c_logits.detach()), &im));
         let h = ret.size()[0];
         let feat = im.feat.narrow(0, 0, h);
         let base = value.narrow(0, 0, h);
         let w = w.narrow(0, 0, h);
         let scale = if self.cfg.return_norm { self.norm.update(&ret) } else { Tensor::ones([], (Kind::Float, ret.device())) };
         let adv = (&ret - &base) / &scale;
-        let (a_loss, ent) = actor_loss(&self.actor.log_probs(&feat), &im.action, &adv, &im.jump, &w, self.cfg.entropy);
+        let (a_loss, ent) = actor_loss(&im.log_probs, &im.action, &adv, &im.jump, &w, self.cfg.entropy);
         let a_norm = self.actor_opt.step(&a_loss);
         let slow_mode = tch::no_grad(|| wm.twohot.mean(&self.slow.head.forward(&feat)));
-        let c_loss = critic_loss(&wm.twohot, &self.critic.head.forward(&feat), &ret, &slow_mode, &w);
+        let c_loss = critic_loss(&wm.twohot, &c_logits.narrow(0, 0, h), &ret, &slow_mode, &w);
         let c_norm = self.critic_opt.step(&c_loss);
         vec![
             a_loss.detach(),

@@ -10,6 +10,9 @@ use tch::{Kind, Tensor};
 pub struct Imagined {
     /// feat of ŝ_0..ŝ_{L−1} [L, M, F]
     pub feat: Tensor,
+    /// log π(·|ŝ_t) [H, M, A] that `action` was sampled from; it carries the actor's graph when
+    /// [`imagine`] runs with gradients enabled, so the actor loss needs no second actor pass.
+    pub log_probs: Tensor,
     /// a_t sampled at ŝ_t [H, M] (unused, and masked, where the transition is a jump)
     pub action: Tensor,
     /// ĵ_t: 1 where ŝ_t → ŝ_{t+1} is a long-term transition [H, M]
@@ -34,8 +37,53 @@ pub struct ImagineSettings {
     pub intrinsic: bool,
 }
 
-/// Roll the world model forward from `start` (flat [M, ..], detached). Run under `no_grad`:
-/// the actor is trained by REINFORCE on the stored features, so no graph is needed here.
+/// What one imagined transition ŝ_t → ŝ_{t+1} produces.
+struct Step {
+    next: LatentState,
+    jump: Tensor,
+    delta: Tensor,
+    g: Tensor,
+    /// e(ŝ_t), when the jump rule needed it (so it is not computed twice).
+    end: Option<Tensor>,
+}
+
+/// One transition from `state` (feat `feat`) given the action `a` sampled at it. No graph.
+fn transition(wm: &WorldModel, actor: &Actor, state: &LatentState, feat: &Tensor, a: &Tensor, jumps_on: bool, s: &ImagineSettings) -> Step {
+    let device = wm.device();
+    let m = state.batch();
+    let mut act13 = action_vector(a);
+    let mut base = state.clone();
+    let mut jump = Tensor::zeros([m], (Kind::Float, device));
+    let mut delta = Tensor::ones([m], (Kind::Float, device));
+    let mut g = Tensor::zeros([m], (Kind::Float, device));
+    let mut end = None;
+    if jumps_on {
+        let p = wm.jump.as_ref().unwrap().forward_flag(feat).sigmoid();
+        let e = wm.end.forward_flag(feat).sigmoid();
+        let u = Tensor::rand([m], (Kind::Float, device));
+        let cond = (p * (-&e + 1.0)).gt(0.5).logical_and(&u.lt(s.jump_prob));
+        end = Some(e);
+        let idx = cond.nonzero().squeeze_dim(1);
+        let k = idx.size()[0];
+        if k > 0 {
+            let before = state.index_select(&idx);
+            let after = wm.rssm.img_step(&before, &jump_token(k, device));
+            let feat_after = after.feat();
+            let (d, gg) = wm.interval(&before.feat(), &feat_after).expect("jump heads exist");
+            let a2 = actor.sample(&feat_after);
+            base = base.index_copy(&idx, &after);
+            act13 = act13.index_copy(0, &idx, &action_vector(&a2));
+            jump = cond.to_kind(Kind::Float);
+            delta = delta.index_copy(0, &idx, &d.clamp_min(1.0).trunc());
+            g = g.index_copy(0, &idx, &gg);
+        }
+    }
+    Step { next: wm.rssm.img_step(&base, &act13), jump, delta, g, end }
+}
+
+/// Roll the world model forward from `start` (flat [M, ..]). The world model always runs without
+/// a graph: the actor is trained by REINFORCE on the imagined features, so only the actor's
+/// log-probs ([`Imagined::log_probs`]) record one, and only if the caller has gradients enabled.
 ///
 /// At each state, with p = jump-head mean and e = end mean: jump iff p·(1−e) > 0.5 and
 /// U(0,1) < jump_prob. A jump is img_step(ŝ, jump token) with Δ̂ = max(1, ⌊mean Δ head⌋) and
@@ -43,59 +91,47 @@ pub struct ImagineSettings {
 /// state (reference §5.5); the reward of that reached state is added as γ^{Δ̂−1}·r̂, since Ĝ′
 /// covers the steps in between. Jumping rows are computed on their subset only.
 pub fn imagine(wm: &WorldModel, actor: &Actor, start: &LatentState, s: ImagineSettings) -> Imagined {
-    let device = wm.device();
-    let m = start.batch();
     let jumps_on = s.allow_jumps && wm.jump.is_some();
-    let mut state = start.clone();
-    let (mut feats, mut actions, mut jumps, mut deltas, mut gs) = (vec![state.feat()], vec![], vec![], vec![], vec![]);
+    let mut state = start.detach();
+    let mut feats = vec![tch::no_grad(|| state.feat())];
+    let (mut log_probs, mut actions, mut jumps, mut deltas, mut gs, mut ends) = (vec![], vec![], vec![], vec![], vec![], vec![]);
     for _ in 1..s.horizon {
         let feat = feats.last().unwrap().shallow_clone();
-        let a = actor.sample(&feat);
-        let mut act13 = action_vector(&a);
-        let mut base = state.clone();
-        let mut jump = Tensor::zeros([m], (Kind::Float, device));
-        let mut delta = Tensor::ones([m], (Kind::Float, device));
-        let mut g = Tensor::zeros([m], (Kind::Float, device));
-        if jumps_on {
-            let p = wm.jump.as_ref().unwrap().forward_flag(&feat).sigmoid();
-            let e = wm.end.forward_flag(&feat).sigmoid();
-            let u = Tensor::rand([m], (Kind::Float, device));
-            let cond = (p * (-e + 1.0)).gt(0.5).logical_and(&u.lt(s.jump_prob));
-            let idx = cond.nonzero().squeeze_dim(1);
-            let k = idx.size()[0];
-            if k > 0 {
-                let before = state.index_select(&idx);
-                let after = wm.rssm.img_step(&before, &jump_token(k, device));
-                let feat_after = after.feat();
-                let (d, gg) = wm.interval(&before.feat(), &feat_after).expect("jump heads exist");
-                let a2 = actor.sample(&feat_after);
-                base = base.index_copy(&idx, &after);
-                act13 = act13.index_copy(0, &idx, &action_vector(&a2));
-                jump = cond.to_kind(Kind::Float);
-                delta = delta.index_copy(0, &idx, &d.clamp_min(1.0).trunc());
-                g = g.index_copy(0, &idx, &gg);
-            }
-        }
-        state = wm.rssm.img_step(&base, &act13);
-        feats.push(state.feat());
+        let lp = actor.log_probs(&feat);
+        let (a, step) = tch::no_grad(|| {
+            let a = Actor::sample_from(&lp.detach());
+            let step = transition(wm, actor, &state, &feat, &a, jumps_on, &s);
+            (a, step)
+        });
+        state = step.next;
+        feats.push(tch::no_grad(|| state.feat()));
+        log_probs.push(lp);
         actions.push(a);
-        jumps.push(jump);
-        deltas.push(delta);
-        gs.push(g);
+        jumps.push(step.jump);
+        deltas.push(step.delta);
+        gs.push(step.g);
+        ends.extend(step.end.map(|e| e.unsqueeze(0)));
     }
-    let feat = Tensor::stack(&feats, 0);
-    let h = feat.size()[0] - 1;
-    let next = feat.narrow(0, 1, h);
-    let mut reward = wm.twohot.mean(&wm.reward.forward(&next));
-    if s.intrinsic {
-        reward = reward + wm.twohot.mean(&wm.intrinsic.forward(&next));
-    }
-    let end = wm.end.forward_flag(&feat).sigmoid();
-    let jump = Tensor::stack(&jumps, 0);
-    let delta = Tensor::stack(&deltas, 0);
-    let g_jump = Tensor::stack(&gs, 0);
-    let g_short = &reward;
-    let g_long = &g_jump + (((&delta - 1.0) * s.gamma.ln()).exp() * &reward);
-    let g = g_long.where_self(&jump.to_kind(Kind::Bool), g_short);
-    Imagined { feat, action: Tensor::stack(&actions, 0), jump, delta, g, reward, end }
+    // Stacked outside `no_grad` so the actor's graph survives.
+    let log_probs = Tensor::stack(&log_probs, 0);
+    tch::no_grad(|| {
+        let feat = Tensor::stack(&feats, 0);
+        let h = feat.size()[0] - 1;
+        let next = feat.narrow(0, 1, h);
+        let mut reward = wm.twohot.mean(&wm.reward.forward(&next));
+        if s.intrinsic {
+            reward = reward + wm.twohot.mean(&wm.intrinsic.forward(&next));
+        }
+        // e(ŝ_t) of the states the jump rule already scored, plus the rest.
+        let scored = ends.len() as i64;
+        ends.push(wm.end.forward_flag(&feat.narrow(0, scored, feat.size()[0] - scored)).sigmoid());
+        let end = Tensor::cat(&ends, 0);
+        let jump = Tensor::stack(&jumps, 0);
+        let delta = Tensor::stack(&deltas, 0);
+        let g_jump = Tensor::stack(&gs, 0);
+        let g_short = &reward;
+        let g_long = &g_jump + (((&delta - 1.0) * s.gamma.ln()).exp() * &reward);
+        let g = g_long.where_self(&jump.to_kind(Kind::Bool), g_short);
+        Imagined { feat, log_probs, action: Tensor::stack(&actions, 0), jump, delta, g, reward, end }
+    })
 }

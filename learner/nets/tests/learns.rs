@@ -1,6 +1,7 @@
 //! The world model learns the toy world of `Synthetic` (a moving square, reward when centred):
 //! reconstruction and reward losses fall, and the interval predictor's Δ′ beats the mean-Δ′
 //! baseline on held-out pairs. Set NETS_CURVE_PNG=path to draw the learning curve.
+//! The tiny preset by default; NETS_LEARNS_PRESET=cpu checks the cpu preset's model.
 mod common_setup;
 use common_setup::{config, init};
 use nets::agent::{Agent, Metrics};
@@ -19,7 +20,9 @@ fn mean(v: &[f64]) -> f64 {
 #[test]
 fn world_model_learns_structured_data() {
     init();
-    let cfg = config("tiny", &["model.lr=1e-3"]);
+    // NETS_LEARNS_PRESET=cpu runs the same check on the cpu preset's model sizes.
+    let preset = std::env::var("NETS_LEARNS_PRESET").unwrap_or_else(|_| "tiny".into());
+    let cfg = config(&preset, &["model.lr=1e-3"]);
     let mut agent = Agent::new(&cfg, Device::Cpu).unwrap();
     let train: Vec<TrainBatch> = (0..SEEDS).map(|s| TrainBatch::synthetic(8, 16, LONG, s)).collect();
     let mut hist: Vec<Metrics> = Vec::with_capacity(UPDATES);

@@ -6,6 +6,16 @@ use nets::dist::BINS;
 use nets::rssm::{action_vector, ACTION_DIM};
 use tch::{Device, Kind, Tensor};
 
+/// libtorch's generator is global and the tests of one binary run in parallel threads: every test
+/// here holds this lock, so the one that reseeds and compares two sampled steps sees no other draws.
+static RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn init_locked() -> std::sync::MutexGuard<'static, ()> {
+    let guard = RNG.lock().unwrap_or_else(|e| e.into_inner());
+    init();
+    guard
+}
+
 fn check_preset(preset: &str) {
     let cfg = config(preset, &[]);
     let m = &cfg.model;
@@ -48,13 +58,13 @@ fn check_preset(preset: &str) {
 
 #[test]
 fn head_shapes_tiny() {
-    init();
+    let _rng = init_locked();
     check_preset("tiny");
 }
 
 #[test]
 fn head_shapes_cpu() {
-    init();
+    let _rng = init_locked();
     check_preset("cpu");
 }
 
@@ -63,7 +73,7 @@ fn head_shapes_cpu() {
 /// seconds. Without it, the parameter count is checked against the digest's figure by arithmetic.
 #[test]
 fn paper_preset_parameter_count() {
-    init();
+    let _rng = init_locked();
     let cfg = config("paper", &[]);
     let m = &cfg.model;
     let (d, h, sc, u) = (m.deter as i64, m.hidden as i64, (m.stoch * m.classes) as i64, m.units as i64);
@@ -85,7 +95,7 @@ fn paper_preset_parameter_count() {
 
 #[test]
 fn action_vector_and_policy_weights_round_trip() {
-    init();
+    let _rng = init_locked();
     let a = action_vector(&Tensor::from_slice(&[-1i64, 0, 11, 12]));
     assert_eq!(a.size(), vec![4, ACTION_DIM]);
     let v: Vec<f32> = Vec::try_from(a.flatten(0, -1)).unwrap();
@@ -139,7 +149,7 @@ fn action_vector_and_policy_weights_round_trip() {
 
 #[test]
 fn parallel_pathway_is_an_explicit_error() {
-    init();
+    let _rng = init_locked();
     let cfg = config("tiny", &["behaviour.pathway=\"parallel\""]);
     let err = Agent::new(&cfg, Device::Cpu).err().expect("parallel is refused");
     assert!(err.to_string().contains("parallel"));
