@@ -1,6 +1,7 @@
 //! `cargo bench -p annotator` (harness = false): annotation time per frame with the semantic
 //! scorer, U-Net maps/s batched vs batch 1 (cpu preset), service round-trip latency p50/p99.
-//! One libtorch thread unless ANN_THREADS says otherwise.
+//! U-Net figures for each libtorch thread count in ANN_THREADS (default "1,2"); the service runs
+//! with the last one. Round trips with 1 and 4 client threads (each an actor: one request in flight).
 
 use annotator::annotate::Annotator;
 use annotator::collect::collect_part;
@@ -20,12 +21,12 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
 }
 
 fn main() {
-    let threads: i32 = std::env::var("ANN_THREADS").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
-    tch::set_num_threads(threads);
+    let threads: Vec<i32> = std::env::var("ANN_THREADS").unwrap_or_else(|_| "1,2".into()).split(',').filter_map(|s| s.trim().parse().ok()).collect();
+    tch::set_num_threads(threads[0]);
     let dir = tempfile::tempdir().unwrap();
     let prefix = format!("bench-ann-{}", std::process::id());
     let cfg = Config::load(Some("cpu"), None, &[format!("run.dir={:?}", dir.path().display().to_string()), format!("transport.prefix={prefix:?}")]).unwrap();
-    println!("libtorch threads: {threads}; frames {}×{}", cfg.world.render_width, cfg.world.render_height);
+    println!("libtorch threads: {threads:?}; frames {}×{}", cfg.world.render_width, cfg.world.render_height);
 
     // 1. Annotation, semantic scorer, at render resolution.
     let samples = collect_part(&cfg, TaskKind::Log, Split::Train, 0, 40, || {}).unwrap();
@@ -45,20 +46,26 @@ fn main() {
     train::save(&unet_dir, &model, &ck).unwrap();
     let engine = MapEngine::new(model, ck);
     let (w, h) = (cfg.world.render_width, cfg.world.render_height);
-    for batch in [1usize, 8, 32, 64] {
-        let reqs: Vec<MapRequest> = samples.iter().cycle().take(batch).map(|s| MapRequest { task: TaskKind::Log, width: w, height: h, rgb: &s.rgb }).collect();
-        engine.maps(&reqs);
-        let t = Instant::now();
-        let mut n = 0;
-        while t.elapsed() < Duration::from_secs(3) {
-            std::hint::black_box(engine.maps(&reqs));
-            n += batch;
+    for &t in &threads {
+        tch::set_num_threads(t);
+        for batch in [1usize, 8, 32, 64] {
+            let reqs: Vec<MapRequest> =
+                samples.iter().cycle().take(batch).map(|s| MapRequest { task: TaskKind::Log, width: w, height: h, rgb: &s.rgb }).collect();
+            engine.maps(&reqs);
+            let t0 = Instant::now();
+            let mut n = 0;
+            while t0.elapsed() < Duration::from_secs(3) {
+                std::hint::black_box(engine.maps(&reqs));
+                n += batch;
+            }
+            println!("U-Net cpu preset, {t} thread(s), batch {batch:>2}: {:.0} maps/s", n as f64 / t0.elapsed().as_secs_f64());
         }
-        println!("U-Net cpu preset, batch {batch:>2}: {:.0} maps/s", n as f64 / t.elapsed().as_secs_f64());
     }
     drop(engine);
 
-    // 3. Service round trip, one client, one request in flight.
+    // 3. Service round trip, 1 and 4 clients, one request in flight each.
+    let mut cfg = cfg;
+    cfg.annotator.torch_threads = *threads.last().unwrap() as usize;
     let stop = Shutdown::manual();
     let (tx, rx) = std::sync::mpsc::channel();
     let server = {
@@ -66,44 +73,53 @@ fn main() {
         std::thread::Builder::new().stack_size(16 << 20).spawn(move || serve(&cfg, &stop, move || tx.send(()).unwrap())).unwrap()
     };
     rx.recv().unwrap();
-    let client_thread = {
-        let (cfg, rgb) = (cfg.clone(), samples[0].rgb.clone());
-        std::thread::Builder::new()
-            .stack_size(16 << 20)
-            .spawn(move || {
-                let services = Services::new("bench-client", &cfg.service_prefix(), cfg.actor.count, &cfg.transport).unwrap();
-                let port = services.affordance_service().unwrap();
-                let client = port.client_builder().create().unwrap();
-                let mut req = AffordanceRequest { actor: 0, task: 0, width: w as u32, height: h as u32, seq: 0, frame: [0; MAX_FRAME_BYTES] };
-                req.frame[..rgb.len()].copy_from_slice(&rgb);
-                let mut rtt = Vec::new();
-                for seq in 0..300u64 {
-                    req.seq = seq;
-                    let t = Instant::now();
-                    let r = client.loan_uninit().unwrap().write_payload(AffordanceRequest { ..req });
-                    let pending = r.send().unwrap();
-                    loop {
-                        if let Some(resp) = pending.receive().unwrap() {
-                            assert_eq!(resp.payload().seq, seq);
-                            break;
-                        }
-                        std::hint::spin_loop();
-                    }
-                    if seq >= 20 {
-                        rtt.push(t.elapsed().as_secs_f64() * 1e3);
-                    }
-                }
-                rtt
+    for clients in [1usize, 4] {
+        let handles: Vec<_> = (0..clients)
+            .map(|c| {
+                let (cfg, rgb) = (cfg.clone(), samples[c].rgb.clone());
+                std::thread::Builder::new().stack_size(16 << 20).spawn(move || round_trips(&cfg, c, &rgb, w, h)).unwrap()
             })
-            .unwrap()
-    };
-    let mut rtt = client_thread.join().unwrap();
+            .collect();
+        let t0 = Instant::now();
+        let mut rtt: Vec<f64> = handles.into_iter().flat_map(|h| h.join().unwrap()).collect();
+        let secs = t0.elapsed().as_secs_f64();
+        println!(
+            "service round trip, {clients} client(s) (256×160 frame in, map out, batch wait {} µs, {} thread(s)): p50 {:.2} ms, p99 {:.2} ms, {:.0} maps/s",
+            cfg.annotator.serve_max_wait_us,
+            cfg.annotator.torch_threads,
+            pct(&mut rtt, 0.5),
+            pct(&mut rtt, 0.99),
+            (rtt.len() + 20 * clients) as f64 / secs
+        );
+    }
     stop.request();
     server.join().unwrap().unwrap();
-    println!(
-        "service round trip (256×160 frame in, map out, batch wait {} µs): p50 {:.2} ms, p99 {:.2} ms",
-        cfg.annotator.serve_max_wait_us,
-        pct(&mut rtt, 0.5),
-        pct(&mut rtt, 0.99)
-    );
+}
+
+/// 300 requests one after the other from one client; the round trips after the first 20, in ms.
+fn round_trips(cfg: &Config, c: usize, rgb: &[u8], w: usize, h: usize) -> Vec<f64> {
+    let services = Services::new(&format!("bench-client-{c}"), &cfg.service_prefix(), cfg.actor.count, &cfg.transport).unwrap();
+    let port = services.affordance_service().unwrap();
+    let client = port.client_builder().create().unwrap();
+    let mut req = AffordanceRequest { actor: c as u32, task: 0, width: w as u32, height: h as u32, seq: 0, frame: [0; MAX_FRAME_BYTES] };
+    req.frame[..rgb.len()].copy_from_slice(rgb);
+    let mut rtt = Vec::new();
+    for seq in 0..300u64 {
+        req.seq = seq;
+        let t = Instant::now();
+        let r = client.loan_uninit().unwrap().write_payload(AffordanceRequest { ..req });
+        let pending = r.send().unwrap();
+        loop {
+            if let Some(resp) = pending.receive().unwrap() {
+                assert_eq!(resp.payload().seq, seq);
+                break;
+            }
+            // Yield, not spin: four clients and the server share two cores.
+            std::thread::sleep(Duration::from_micros(20));
+        }
+        if seq >= 20 {
+            rtt.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    rtt
 }

@@ -1,4 +1,4 @@
-//! `annotator [collect|annotate|train|eval|serve]`; no subcommand = serve (what deploy/local.sh starts).
+//! `annotator [collect|annotate|train|eval|serve|init|probe]`; no subcommand = serve (what deploy/local.sh starts).
 
 use anyhow::Result;
 use common::config::Config;
@@ -36,6 +36,10 @@ pub enum Command {
     All(Tasks),
     /// Answer the actors' affordance requests over iceoryx2 (the default).
     Serve,
+    /// Write a randomly initialised U-Net checkpoint for the tasks (unless one exists).
+    Init(Tasks),
+    /// Play one actor against the service (or map its frames offline); maps to --out, summary JSON.
+    Probe(crate::probe::ProbeArgs),
 }
 
 pub fn parse_tasks(t: &Tasks, cfg: &Config) -> Result<Vec<TaskKind>> {
@@ -67,6 +71,11 @@ pub fn run(cli: Cli) -> Result<()> {
             for m in crate::eval::eval(&cfg, &tasks)? {
                 println!("{}", serde_json::to_string(&m)?);
             }
+            Ok(())
+        }
+        Command::Init(t) => crate::probe::init(&cfg, &parse_tasks(&t, &cfg)?),
+        Command::Probe(a) => {
+            println!("{}", serde_json::to_string(&crate::probe::probe(&cfg, &a)?)?);
             Ok(())
         }
         Command::Serve => crate::serve::serve(&cfg, &common::shutdown::Shutdown::install()?, || {}),

@@ -9,6 +9,7 @@ pub mod dataset;
 pub mod eval;
 pub mod explore;
 pub mod fuse;
+pub mod probe;
 pub mod progress;
 pub mod scorer;
 pub mod serve;

@@ -64,6 +64,13 @@ impl MapEngine {
         let images = unet::resize_frames(&frames, cfg.input);
         let ids: Vec<Tensor> = reqs.iter().map(|r| Tensor::from_slice(&tokenize(r.task.instruction(), cfg.max_tokens as usize)).view([1, -1])).collect();
         let pred = self.model.predict(&images, &Tensor::cat(&ids, 0));
+        let (w, h) = (reqs[0].width, reqs[0].height);
+        if reqs.iter().all(|r| (r.width, r.height) == (w, h)) {
+            // One size (the usual case): one resize for the whole batch.
+            let m = unet::resize(&pred.unsqueeze(1), h as i64, w as i64).clamp(0.0, 1.0).to_kind(Kind::Float);
+            let all = Vec::<f32>::try_from(m.flatten(0, -1)).expect("f32 maps");
+            return all.chunks(w * h).map(<[f32]>::to_vec).collect();
+        }
         reqs.iter()
             .enumerate()
             .map(|(i, r)| {
@@ -103,7 +110,9 @@ impl Reloader {
                 self.stamp = stamp;
             }
             Ok(None) => {}
-            Err(e) => tracing::warn!(error = %format!("{e:#}"), "cannot load the U-Net checkpoint; keeping the previous state"),
+            Err(e) => {
+                tracing::warn!(error = %format!("{e:#}"), "cannot load the U-Net checkpoint; keeping the previous state")
+            }
         }
     }
 }

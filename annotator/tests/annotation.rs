@@ -27,7 +27,10 @@ fn map_peaks_on_the_target_and_is_flat_without_it() {
     let (mut with, mut on, mut without) = (0, 0, 0);
     let mut misses = Vec::new();
     for task in [TaskKind::Log, TaskKind::Water, TaskKind::Sand] {
-        let samples = collect_part(&cfg, task, Split::Train, 0, 150, || {}).unwrap();
+        // ANN_PART=n scores other frames (other world seeds), to check a setting away from the
+        // frames it was chosen on.
+        let part = std::env::var("ANN_PART").ok().and_then(|p| p.parse().ok()).unwrap_or(0);
+        let samples = collect_part(&cfg, task, Split::Train, part, 150, || {}).unwrap();
         for s in &samples {
             let (w, h) = (s.meta.width as usize, s.meta.height as usize);
             let map = ann.annotate_sample(task, s).unwrap();
@@ -42,7 +45,11 @@ fn map_peaks_on_the_target_and_is_flat_without_it() {
                 if s.semantic[y * w + x] == task.target_class() {
                     on += 1;
                 } else {
-                    let d = (0..w * h).filter(|&i| s.semantic[i] == task.target_class()).map(|i| ((i % w) as i64 - x as i64).abs().max(((i / w) as i64 - y as i64).abs())).min().unwrap();
+                    let d = (0..w * h)
+                        .filter(|&i| s.semantic[i] == task.target_class())
+                        .map(|i| ((i % w) as i64 - x as i64).abs().max(((i / w) as i64 - y as i64).abs()))
+                        .min()
+                        .unwrap();
                     misses.push((task, s.meta.index, fill, d));
                     if std::env::var("ANN_DUMP").is_ok() {
                         let mut img = image::RgbImage::new(w as u32 * 2, h as u32);
@@ -63,8 +70,9 @@ fn map_peaks_on_the_target_and_is_flat_without_it() {
     eprintln!("within 3 px: {}", on + near);
     eprintln!("target in view: {with} frames, peak on target {on}; no target: {without}; misses {misses:?}");
     assert!(with >= 15 && without >= 5, "too few frames of each kind: {with} with, {without} without");
-    // Measured with the defaults: 67/105 exactly on a target pixel, 91/105 within 3 px (2.3 % of
-    // the width); the 90 % goal for the exact pixel is not met (docs/annotator.md, "Gaps").
+    // Measured with the defaults: 71/105 exactly on a target pixel, 93/105 within 3 px (2.3 % of
+    // the width); 357/458 and 428/458 over ANN_PART=0..3. The 90 % goal for the exact pixel is not
+    // met (docs/annotator.md, "Why the peak misses").
     assert!(on as f64 >= 0.6 * with as f64, "peak on target in {on}/{with}");
     assert!((on + near) as f64 >= 0.85 * with as f64, "peak within 3 px of the target in {}/{with}", on + near);
 }

@@ -4,10 +4,12 @@
 //! only to make the U-Net's training labels. The agent sees pixels and the U-Net's maps, never this.
 //!
 //! No zoom frame is rendered: zoom frame i is its box resized to the frame, so its target fill is
-//! the box's (up to resampling), read in O(1) from an integral image of the target mask.
+//! the box's (up to resampling): with `semantic_centre_sigma` = 0 read in O(1) from an integral
+//! image of the target mask, else a Gaussian-weighted mean around the box's centre (separable
+//! weights, O(box area)).
 
 use super::{RelevanceScorer, ScoreInput};
-use crate::explore::Geometry;
+use crate::explore::{Geometry, PxBox};
 use anyhow::Result;
 use common::config::AnnotatorConfig;
 
@@ -16,12 +18,22 @@ pub struct SemanticScorer {
     base: f64,
     scale: f64,
     power: f64,
+    sigma: f64,
     integral: Vec<u32>,
+    mask: Vec<f32>,
 }
 
 impl SemanticScorer {
     pub fn new(cfg: &AnnotatorConfig) -> Self {
-        Self { from_frame: cfg.semantic_from_frame, base: cfg.semantic_logit_base, scale: cfg.semantic_logit_scale, power: cfg.semantic_fill_power, integral: Vec::new() }
+        Self {
+            from_frame: cfg.semantic_from_frame,
+            base: cfg.semantic_logit_base,
+            scale: cfg.semantic_logit_scale,
+            power: cfg.semantic_fill_power,
+            sigma: cfg.semantic_centre_sigma,
+            integral: Vec::new(),
+            mask: Vec::new(),
+        }
     }
 
     /// Mean target fill of zoom frames i ≥ `from_frame`, per window.
@@ -39,7 +51,11 @@ impl SemanticScorer {
                 self.integral[(y + 1) * stride + x + 1] = self.integral[y * stride + x + 1] + row;
             }
         }
-        let ii = &self.integral;
+        if self.sigma > 0.0 {
+            self.mask.clear();
+            self.mask.extend(input.semantic.iter().map(|&c| (c == target) as u8 as f32));
+        }
+        let (ii, mask, sigma) = (&self.integral, &self.mask, self.sigma);
         g.zooms
             .iter()
             .map(|zooms| {
@@ -48,13 +64,37 @@ impl SemanticScorer {
                     .iter()
                     .map(|b| {
                         let n = ii[b.y1 * stride + b.x1] + ii[b.y0 * stride + b.x0] - ii[b.y0 * stride + b.x1] - ii[b.y1 * stride + b.x0];
-                        n as f64 / b.area() as f64
+                        if n == 0 || sigma == 0.0 {
+                            n as f64 / b.area() as f64
+                        } else {
+                            centre_weighted_fill(mask, w, b, sigma)
+                        }
                     })
                     .sum();
                 (total / later.len() as f64) as f32
             })
             .collect()
     }
+}
+
+/// Gaussian weights over [lo, hi) centred on the middle, σ = `sigma`·(hi − lo), summing to 1.
+fn weights(lo: usize, hi: usize, sigma: f64) -> Vec<f64> {
+    let (c, s) = ((lo + hi) as f64 / 2.0, sigma * (hi - lo) as f64);
+    let v: Vec<f64> = (lo..hi).map(|i| (-(i as f64 + 0.5 - c).powi(2) / (2.0 * s * s)).exp()).collect();
+    let t: f64 = v.iter().sum();
+    v.into_iter().map(|x| x / t).collect()
+}
+
+/// Σ mask·wx·wy over the box: the target's share of the zoom frame, read with centre weights.
+fn centre_weighted_fill(mask: &[f32], width: usize, b: &PxBox, sigma: f64) -> f64 {
+    let (wx, wy) = (weights(b.x0, b.x1, sigma), weights(b.y0, b.y1, sigma));
+    wy.iter()
+        .enumerate()
+        .map(|(j, &vy)| {
+            let row = &mask[(b.y0 + j) * width + b.x0..(b.y0 + j) * width + b.x1];
+            vy * row.iter().zip(&wx).map(|(&m, &vx)| m as f64 * vx).sum::<f64>()
+        })
+        .sum()
 }
 
 impl RelevanceScorer for SemanticScorer {
@@ -81,7 +121,7 @@ mod tests {
                 sem[y * w + x] = world::semantic::LOG;
             }
         }
-        let cfg = AnnotatorConfig::default();
+        let cfg = AnnotatorConfig { semantic_centre_sigma: 0.0, semantic_from_frame: 12, ..AnnotatorConfig::default() };
         let g = Geometry::new(w, h, &cfg);
         let input = ScoreInput { width: w, height: h, rgb: &[], semantic: &sem, task: TaskKind::Log };
         let fills = SemanticScorer::new(&cfg).fills(&input, &g);

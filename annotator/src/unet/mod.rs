@@ -127,6 +127,14 @@ impl UNet {
 /// H×W×3 u8 frames → [B, 3, S, S] u8, resized (antialiased bilinear, aspect distorted like the
 /// reference's cv2 resize to 224×224).
 pub fn resize_frames(frames: &[(&[u8], usize, usize)], size: i64) -> Tensor {
+    // Frames of one size (the render size, the usual case) go through one resize call.
+    if let Some(&(_, w, h)) = frames.first() {
+        if frames.len() > 1 && frames.iter().all(|f| (f.1, f.2) == (w, h)) {
+            let bytes: Vec<u8> = frames.iter().flat_map(|f| f.0[..w * h * 3].iter().copied()).collect();
+            let x = Tensor::from_slice(&bytes).view([frames.len() as i64, h as i64, w as i64, 3]).permute([0, 3, 1, 2]).to_kind(Kind::Float);
+            return resize(&x, size, size).round().clamp(0.0, 255.0).to_kind(Kind::Uint8);
+        }
+    }
     let parts: Vec<Tensor> = frames
         .iter()
         .map(|&(rgb, w, h)| {

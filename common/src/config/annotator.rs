@@ -42,13 +42,21 @@ pub struct AnnotatorConfig {
     /// Normalisation label = sigmoid(gain·(x − center)) (reference: 1.2, 21.8 on MineCLIP logits).
     pub sigmoid_gain: f64,
     pub sigmoid_center: f64,
-    /// Semantic scorer: mean target fill over zoom frames i ≥ this ("the later frames")...
+    /// Semantic scorer: mean target fill over zoom frames i ≥ this ("the later frames"). 15 = the
+    /// window's own frame: frames 12–14 reach past the window towards the frame's centre, which
+    /// pulls the peak off targets near the border (measured in docs/annotator.md)...
     pub semantic_from_frame: usize,
     /// ...mapped to a MineCLIP-like logit base + scale·fill^power, so the reference's sigmoid applies
     /// (power < 1 keeps thin targets visible without saturating large ones).
     pub semantic_logit_base: f64,
     pub semantic_logit_scale: f64,
     pub semantic_fill_power: f64,
+    /// Semantic scorer: a zoom frame's fill weights its pixels by a Gaussian of this σ (in units of
+    /// the box's side) around the box's centre, as a video-text model reads the middle of the
+    /// frames the clip zooms into. 0 = every pixel of the box counts the same (the uniform fill).
+    /// Without it every window that holds a thin target scores the same wherever the target sits in
+    /// it, and the averaged map's plateau (and so its peak) falls off the target.
+    pub semantic_centre_sigma: f64,
 
     /// Side of the U-Net's square input (paper preset 224, cpu 64).
     pub unet_input: usize,
@@ -71,7 +79,8 @@ pub struct AnnotatorConfig {
     pub lr: f64,
     pub batch: usize,
     pub train_seed: u64,
-    /// libtorch intra-op threads for train/eval/serve.
+    /// libtorch intra-op threads for train/eval/serve. Above 1, run with OMP_WAIT_POLICY=PASSIVE on
+    /// a shared machine: spinning OpenMP threads collapse throughput 5–10× (docs/annotator.md).
     pub torch_threads: usize,
     /// Held-out frames drawn in the (frame | annotation | U-Net map) PNG strip.
     pub strip_frames: usize,
@@ -101,10 +110,11 @@ impl Default for AnnotatorConfig {
             blur_scale: 1.0,
             sigmoid_gain: 1.2,
             sigmoid_center: 21.8,
-            semantic_from_frame: 12,
+            semantic_from_frame: 15,
             semantic_logit_base: 18.0,
             semantic_logit_scale: 10.0,
             semantic_fill_power: 0.5,
+            semantic_centre_sigma: 0.15,
             unet_input: 64,
             unet_patch: 4,
             unet_embed: 32,
@@ -155,6 +165,9 @@ impl AnnotatorConfig {
         }
         if !(self.semantic_fill_power > 0.0 && self.semantic_fill_power <= 4.0) {
             return bad("semantic_fill_power", self.semantic_fill_power.to_string(), "in (0, 4]");
+        }
+        if !(self.semantic_centre_sigma >= 0.0 && self.semantic_centre_sigma <= 10.0) {
+            return bad("semantic_centre_sigma", self.semantic_centre_sigma.to_string(), "in [0, 10] (0 = uniform)");
         }
         if !(self.blur_scale >= 0.0 && self.blur_scale <= 10.0) {
             return bad("blur_scale", self.blur_scale.to_string(), "in [0, 10]");
