@@ -6,7 +6,7 @@ use crate::replay::{Batch, Replay};
 use anyhow::{Context, Result};
 use common::config::Config;
 use common::shutdown::Shutdown;
-use nets::batch::{BatchSlices, TrainBatch};
+use nets::batch::TrainBatch;
 use nets::Agent;
 use rand::SeedableRng;
 use std::path::PathBuf;
@@ -88,7 +88,7 @@ impl Trainer {
                 continue;
             }
             let started = Instant::now();
-            let tb = TrainBatch::from_slices(&slices(&batch), device)?;
+            let tb = TrainBatch::from_slices(&batch.slices(), device)?;
             let m = agent.update(&tb);
             let secs = started.elapsed().as_secs_f64();
             self.shared.counters.updates.store(agent.updates, Ordering::Relaxed);
@@ -138,25 +138,3 @@ impl Trainer {
     }
 }
 
-fn slices(b: &Batch) -> BatchSlices<'_> {
-    BatchSlices {
-        b: b.batch,
-        t: b.seq_len,
-        obs: &b.obs,
-        map: &b.affordance,
-        action: &b.action,
-        reward: &b.reward,
-        intrinsic: &b.intrinsic,
-        is_first: &b.is_first,
-        is_terminal: &b.is_terminal,
-        jump: &b.jump,
-        long_idx: &b.long.index,
-        long_obs: &b.long.obs,
-        long_map: &b.long.affordance,
-        long_reward: &b.long.reward,
-        long_intrinsic: &b.long.intrinsic,
-        long_delta: &b.long.delta,
-        long_g: &b.long.g,
-        long_calculated: &b.long.is_calculated,
-    }
-}

@@ -74,6 +74,11 @@ pub const SHEARED_MODEL: [ModelBox; 7] = [
 /// Box around both models, tested first.
 const MODEL_BOUNDS: ModelBox = mb([-0.45, 0.0, -0.65], [0.45, 1.3, 1.0], WOOL, false);
 
+/// Bound on the distance from the body position (feet centre) to any point of either model:
+/// the farthest corner of `MODEL_BOUNDS` is sqrt(0.45² + 1.3² + 1.0²) ≈ 1.70 away; the margin
+/// covers rounding in the renderer's distance.
+pub const MODEL_RADIUS: f32 = 1.72;
+
 /// Ray (origin, inverse direction) against a box: entry distance and entry axis, if the ray
 /// enters it before `limit`.
 #[inline]
@@ -165,9 +170,7 @@ impl Sheep {
         let lo = [-c * d0[0] - s * d0[2], d0[1], -s * d0[0] + c * d0[2]];
         let ld = [-c * dir[0] - s * dir[2], dir[1], -s * dir[0] + c * dir[2]];
         let inv = [1.0 / ld[0], 1.0 / ld[1], 1.0 / ld[2]];
-        if slab(&MODEL_BOUNDS, lo, inv, t_max).is_none() {
-            return None;
-        }
+        slab(&MODEL_BOUNDS, lo, inv, t_max)?;
         let mut best: Option<(f32, usize, [f32; 3], usize)> = None;
         let mut limit = t_max;
         for (bi, b) in self.model().iter().enumerate() {

@@ -202,7 +202,7 @@ fn place_trees(world: &mut World, heights: &[i32], rng: &mut ChaCha8Rng) {
             }
             trunks.push((x, z));
             for dy in (th - 2)..=(th + 1) {
-                let r: i32 = if dy <= th - 1 { 2 } else { 1 };
+                let r: i32 = if dy < th { 2 } else { 1 };
                 for dx in -r..=r {
                     for dz in -r..=r {
                         let corner = dx.abs() == r && dz.abs() == r;

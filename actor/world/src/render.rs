@@ -5,7 +5,7 @@
 //! Writes RGB, semantic class and depth for the same pixels into a reused [`Frame`].
 
 use crate::blocks;
-use crate::entities::Sheep;
+use crate::entities::{self, Sheep};
 use crate::grid::World;
 use crate::raycast::floor_i;
 pub use crate::raycast::{trace, Hit, Tracer};
@@ -220,9 +220,15 @@ impl Renderer {
         let (f, r, u) = b;
         let fog_scale = 1.0 / (max_t - fog_start);
         let rot = s.rotation();
+        // No ray meets the model nearer than this, so pixels whose terrain is nearer skip the
+        // box tests (most of the rectangle when the sheep is behind a hill or trunk).
+        let near = dist2.sqrt() - entities::MODEL_RADIUS;
         for j in y0..y1 {
             for i in x0..x1 {
                 let pi = j * self.width + i;
+                if out.depth[pi] <= near {
+                    continue;
+                }
                 let ray = self.rays[pi];
                 let d = to_world(ray, f, r, u);
                 let Some((t, bi, local, axis)) = s.intersect_rot(rot, cam.eye, d, out.depth[pi].min(max_t)) else { continue };

@@ -48,7 +48,7 @@ fn texel(b: Block, face: usize, u: usize, v: usize) -> [f32; 3] {
         blocks::GRASS | blocks::DIRT => vary(dirt, 16.0, n + 0.5 * n2),
         blocks::STONE => vary(stone, 12.0, n + 0.8 * n2),
         blocks::LOG if face == FACE_SIDE => {
-            let stripe = if (u + (hash(3, 3, u as u32, 0) % 2) as usize) % 4 == 0 { -28.0 } else { 0.0 };
+            let stripe = if (u + (hash(3, 3, u as u32, 0) % 2) as usize).is_multiple_of(4) { -28.0 } else { 0.0 };
             vary([110.0, 84.0, 52.0], 10.0, n).map(|c| c + stripe)
         }
         blocks::LOG => {
@@ -56,14 +56,14 @@ fn texel(b: Block, face: usize, u: usize, v: usize) -> [f32; 3] {
             let r = (du * du + dv * dv).sqrt();
             if r > 6.8 {
                 [100.0, 78.0, 48.0]
-            } else if (r as usize) % 2 == 0 {
+            } else if (r as usize).is_multiple_of(2) {
                 vary([176.0, 142.0, 90.0], 8.0, n)
             } else {
                 vary([150.0, 118.0, 72.0], 8.0, n)
             }
         }
         blocks::LEAVES => {
-            if hash(5, face as u32, u as u32, v as u32) % 7 == 0 { [28.0, 62.0, 18.0] } else { vary([58.0, 126.0, 38.0], 28.0, n) }
+            if hash(5, face as u32, u as u32, v as u32).is_multiple_of(7) { [28.0, 62.0, 18.0] } else { vary([58.0, 126.0, 38.0], 28.0, n) }
         }
         blocks::WATER => {
             let wave = if (u + 2 * v) % 9 < 2 { 22.0 } else { 0.0 };

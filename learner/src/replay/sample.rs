@@ -164,3 +164,29 @@ impl Replay {
         lb.flags.push(l.flags);
     }
 }
+
+impl Batch {
+    /// The batch as the networks take it (flat host slices in [`nets::TrainBatch`]'s shapes).
+    pub fn slices(&self) -> nets::BatchSlices<'_> {
+        nets::BatchSlices {
+            b: self.batch,
+            t: self.seq_len,
+            obs: &self.obs,
+            map: &self.affordance,
+            action: &self.action,
+            reward: &self.reward,
+            intrinsic: &self.intrinsic,
+            is_first: &self.is_first,
+            is_terminal: &self.is_terminal,
+            jump: &self.jump,
+            long_idx: &self.long.index,
+            long_obs: &self.long.obs,
+            long_map: &self.long.affordance,
+            long_reward: &self.long.reward,
+            long_intrinsic: &self.long.intrinsic,
+            long_delta: &self.long.delta,
+            long_g: &self.long.g,
+            long_calculated: &self.long.is_calculated,
+        }
+    }
+}
