@@ -192,3 +192,27 @@ fn rand_suffix() -> String {
     let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
     format!("{:x}", (t.as_nanos() as u64) & 0xffff_ffff)
 }
+
+/// `deploy/local.sh` as a child process; on drop it gets SIGTERM (it stops every process it
+/// started), then SIGKILL if it has not exited within 20 s.
+pub struct LocalSh(pub Child);
+
+impl Drop for LocalSh {
+    fn drop(&mut self) {
+        // SAFETY: plain kill(2) of our own child.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        for _ in 0..200 {
+            if matches!(self.0.try_wait(), Ok(Some(_))) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The pid local.sh recorded for one of its processes (`<run>/pids/<name>.pid`).
+pub fn local_pid(run: &Path, name: &str) -> Option<i32> {
+    std::fs::read_to_string(run.join("pids").join(format!("{name}.pid"))).ok()?.trim().parse().ok()
+}

@@ -5,37 +5,22 @@
 
 use common::stats::{read_json, LearnerStats};
 use std::path::Path;
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Command, ExitStatus, Stdio};
 use std::time::Duration;
-use tests::{bin, wait_for, workspace_root};
+use tests::{bin, local_pid, wait_for, workspace_root, LocalSh};
 
 const T: Duration = Duration::from_secs(180);
 
-/// local.sh as a child; on drop it gets SIGTERM (it stops its processes) and then SIGKILL.
-struct Local(Child);
 
-impl Drop for Local {
-    fn drop(&mut self) {
-        // SAFETY: plain kill(2) of our own child.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-        for _ in 0..200 {
-            if matches!(self.0.try_wait(), Ok(Some(_))) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn local(tmp: &Path, run: &Path, resume: bool) -> Local {
+fn local(tmp: &Path, run: &Path, resume: bool) -> LocalSh {
     let log = std::fs::OpenOptions::new().create(true).append(true).open(tmp.join("local.log")).unwrap();
     let mut cmd = Command::new(workspace_root().join("deploy/local.sh"));
-    cmd.args(["--actors", "2", "--preset", "tiny", "--no-annotator", "--steps", "3000", "--run-dir"]).arg(run);
+    cmd.args(["--actors", "2", "--preset", "tiny", "--no-annotator", "--steps", "4000", "--run-dir"]).arg(run);
     if resume {
         cmd.arg("--resume");
     }
+    // Short episodes, so that many are on disk when the learner is killed.
+    cmd.args(["--", "--set", "world.max_steps=200"]);
     let child = cmd
         .env("LSI_BIN_DIR", bin("actor").parent().unwrap())
         .stdout(log.try_clone().unwrap())
@@ -43,19 +28,16 @@ fn local(tmp: &Path, run: &Path, resume: bool) -> Local {
         .stdin(Stdio::null())
         .spawn()
         .unwrap();
-    Local(child)
+    LocalSh(child)
 }
 
-fn pid(run: &Path, name: &str) -> Option<i32> {
-    std::fs::read_to_string(run.join("pids").join(format!("{name}.pid"))).ok()?.trim().parse().ok()
-}
 
 fn kill9(p: i32) {
     // SAFETY: plain kill(2) of a process this test's child started.
     assert_eq!(unsafe { libc::kill(p, libc::SIGKILL) }, 0, "kill -9 {p}");
 }
 
-fn finish(l: &mut Local, what: &str, log: impl Fn() -> String) -> ExitStatus {
+fn finish(l: &mut LocalSh, what: &str, log: impl Fn() -> String) -> ExitStatus {
     wait_for(what, T, || l.0.try_wait().ok().flatten()).unwrap_or_else(|e| panic!("{e}\n{}", log()))
 }
 
@@ -75,16 +57,16 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     let mut first = local(tmp.path(), &run, false);
     let mut victim = 0u32;
     for k in 1..=3 {
-        wait_for("the run to make progress", T, || (received(&run) > 300 * k).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
+        wait_for("the run to make progress", T, || (received(&run) > 600 * k).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
         // A "random" actor, deterministic per round so a failure can be replayed.
         victim = (victim + k as u32) % 2;
         let name = format!("actor-{victim}");
-        let old = pid(&run, &name).expect("pid file");
+        let old = local_pid(&run, &name).expect("pid file");
         kill9(old);
-        wait_for("the supervisor to restart the actor", T, || pid(&run, &name).filter(|&p| p != old)).unwrap_or_else(|e| panic!("{e}\n{}", log()));
+        wait_for("the supervisor to restart the actor", T, || local_pid(&run, &name).filter(|&p| p != old)).unwrap_or_else(|e| panic!("{e}\n{}", log()));
     }
     wait_for("a learner checkpoint", T, || run.join("checkpoint/state.json").exists().then_some(())).unwrap();
-    kill9(pid(&run, "learner").expect("learner pid"));
+    kill9(local_pid(&run, "learner").expect("learner pid"));
     let status = finish(&mut first, "local.sh to stop after the learner died", log);
     assert!(!status.success(), "the run must stop when the learner dies\n{}", log());
     let on_disk_before = episodes_on_disk(&run);

@@ -2,36 +2,18 @@
 //! first time, runs annotator + learner + 4 actors on 2 cores, and every actor's short tuples,
 //! long-term tuples and label patches reach the learner. One actor is killed with kill -9: the
 //! supervisor restarts it, and the restarted actor continues from the saved jump threshold.
+//! Episodes are cut to 100 steps with the reference's "keep acting past done until pending pairs
+//! resolve", so that path runs too.
 
 use common::stats::{read_json, ActorStats, LearnerStats};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
-use tests::{bin, wait_for, workspace_root};
+use tests::{bin, local_pid, wait_for, workspace_root, LocalSh};
 
 const T: Duration = Duration::from_secs(240);
 
-/// local.sh as a child; on drop it gets SIGTERM (it stops its processes) and then SIGKILL.
-struct Local(Child);
 
-impl Drop for Local {
-    fn drop(&mut self) {
-        // SAFETY: plain kill(2) of our own child.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-        for _ in 0..200 {
-            if matches!(self.0.try_wait(), Ok(Some(_))) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn pid(run: &Path, name: &str) -> Option<i32> {
-    std::fs::read_to_string(run.join("pids").join(format!("{name}.pid"))).ok()?.trim().parse().ok()
-}
 
 fn threshold_samples(run: &Path, actor: u32) -> Option<u64> {
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(run.join(format!("state/actor-{actor}.json"))).ok()?).ok()?;
@@ -49,6 +31,7 @@ fn local_sh_runs_four_actors_with_the_annotator_and_restarts_a_killed_one() {
         .arg(&run)
         // Enough frames that the tiny U-Net's maps have peaks to zoom into.
         .args(["--", "--set", "annotator.frames_per_task=400", "--set", "annotator.epochs=10"])
+        .args(["--set", "world.max_steps=100", "--set", "actor.extend_past_done=true"])
         .env("LSI_BIN_DIR", &bin_dir)
         .env("LSI_ANNOTATOR_CACHE", tmp.path().join("cache"))
         .stdout(log.try_clone().unwrap())
@@ -56,16 +39,16 @@ fn local_sh_runs_four_actors_with_the_annotator_and_restarts_a_killed_one() {
         .stdin(Stdio::null())
         .spawn()
         .unwrap();
-    let mut local = Local(child);
+    let mut local = LocalSh(child);
     let local_log = || std::fs::read_to_string(tmp.path().join("local.log")).unwrap_or_default();
 
     // Mid-run: actor 1 has a threshold history; kill it.
     let before = wait_for("actor 1 to have a threshold history", T, || threshold_samples(&run, 1).filter(|&n| n >= 150))
         .unwrap_or_else(|e| panic!("{e}\n{}", local_log()));
-    let old = pid(&run, "actor-1").expect("actor-1 pid");
+    let old = local_pid(&run, "actor-1").expect("actor-1 pid");
     // SAFETY: plain kill(2) of a process this test's child started.
     assert_eq!(unsafe { libc::kill(old, libc::SIGKILL) }, 0);
-    wait_for("the supervisor to restart actor 1", T, || pid(&run, "actor-1").filter(|&p| p != old))
+    wait_for("the supervisor to restart actor 1", T, || local_pid(&run, "actor-1").filter(|&p| p != old))
         .unwrap_or_else(|e| panic!("{e}\n{}", local_log()));
 
     let status = wait_for("local.sh to finish the run", T, || local.0.try_wait().ok().flatten()).unwrap_or_else(|e| panic!("{e}\n{}", local_log()));
@@ -87,5 +70,8 @@ fn local_sh_runs_four_actors_with_the_annotator_and_restarts_a_killed_one() {
     let a1: ActorStats = read_json(&run.join("stats/actor-1.json")).unwrap();
     assert!(a1.restored_threshold_samples >= before, "restored {} P_jump samples, {before} were saved before the kill", a1.restored_threshold_samples);
     assert!(threshold_samples(&run, 1).unwrap() > a1.restored_threshold_samples);
+    // Some episode ended with pairs pending and went on past done (reference rule).
+    let extended: u64 = (0..4).map(|a| read_json::<ActorStats>(&run.join(format!("stats/actor-{a}.json"))).unwrap().extended_steps).sum();
+    assert!(extended > 0, "no actor kept acting past done");
     assert_eq!(ls.bad_messages, 0);
 }

@@ -73,13 +73,15 @@ mod tests {
         let sig = |logit: f64| 1.0 / (1.0 + (-cfg.sigmoid_gain * (logit - cfg.sigmoid_center)).exp());
         // An empty view: the logit is the base.
         assert!((c.step(&sem(0), 4) - sig(cfg.semantic_logit_base)).abs() < 1e-12);
-        // One full frame at the end of a 16-frame clip whose later frames are 12..16: mean fill 1/4.
+        // One full frame at the end of a 16-frame clip: of the later frames (from_frame..16) only
+        // the last is full, the rest are before the episode.
         c.reset();
         let r = c.step(&sem(100), 4);
-        let want = sig(cfg.semantic_logit_base + cfg.semantic_logit_scale * 0.25f64.powf(cfg.semantic_fill_power));
+        let later = (cfg.zoom_frames - cfg.semantic_from_frame) as f64;
+        let want = sig(cfg.semantic_logit_base + cfg.semantic_logit_scale * (1.0 / later).powf(cfg.semantic_fill_power));
         assert!((r - want).abs() < 1e-12, "{r} vs {want}");
         // After 16 full frames the clip is full: the maximum.
-        for _ in 0..15 {
+        for _ in 0..14 {
             c.step(&sem(100), 4);
         }
         let full = c.step(&sem(100), 4);
@@ -87,5 +89,10 @@ mod tests {
         // Other classes do not count.
         c.reset();
         assert!((c.step(&sem(100), 7) - sig(cfg.semantic_logit_base)).abs() < 1e-12);
+        // With the reference's later frames 12..16, one full frame at the end fills a quarter.
+        let old = AnnotatorConfig { semantic_from_frame: 12, ..cfg.clone() };
+        let mut c = ClipReward::new(&old);
+        let want = sig(old.semantic_logit_base + old.semantic_logit_scale * 0.25f64.powf(old.semantic_fill_power));
+        assert!((c.step(&sem(100), 4) - want).abs() < 1e-12);
     }
 }

@@ -75,7 +75,7 @@ pub fn plot(metrics_dir: &Path, out_dir: &Path, figures: &[Figure]) -> Result<Ve
             })
             .collect();
         if series.iter().all(|(_, p)| p.is_empty()) {
-            tracing::warn!(figure = %f.title, file = %path.display(), "no data for any series of this figure");
+            tracing::debug!(figure = %f.title, file = %path.display(), "no data for any series of this figure");
         }
         let out = out_dir.join(&f.file);
         draw(f, &series, &out).with_context(|| format!("drawing {}", out.display()))?;
