@@ -1,7 +1,7 @@
 //! Steps per second on one core from the thread's own CPU time, for a loaded machine where
 //! criterion's wall-clock figures swing: the `step/*` loop of `world.rs` (Log task, seed 1,
 //! `RandomPolicy::new(1)`, 1,000 steps from reset), best of 3.
-//! Run: CARGO_TARGET_DIR=/work/main/target-world cargo bench -p world --bench cpu_time
+//! Run: cargo bench -p world --bench cpu_time
 
 use std::time::{Duration, Instant};
 use world::scripted::RandomPolicy;

@@ -1,5 +1,5 @@
 //! Steps per second (render + step) at 64×64 and 160×256, and world generation time.
-//! Run: CARGO_TARGET_DIR=/work/main/target-world cargo bench -p world
+//! Run: cargo bench -p world
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use world::scripted::RandomPolicy;
