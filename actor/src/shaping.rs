@@ -15,6 +15,7 @@ use common::tuple::{MAP_BYTES, OBS_BYTES, OBS_H, OBS_W};
 use image::{imageops, GrayImage, RgbImage};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+use std::rc::Rc;
 use world::zoom::{crop_resize_labels, Rect};
 
 /// What survives an actor restart (issue: "a running Welford accumulator that survives episodes and
@@ -82,7 +83,8 @@ pub struct Frame<'a> {
 
 pub struct Shaping {
     client: Option<Box<dyn MapSource>>,
-    gauss: Option<Gaussian>,
+    /// G at the frame's size, made once (shared, so a step does not copy its weights).
+    gauss: Option<Rc<Gaussian>>,
     pub state: Persisted,
     state_file: PathBuf,
     pending: PendingPairs,
@@ -95,8 +97,8 @@ pub struct Shaping {
     pub ready: bool,
 }
 
-fn to64_gray(map: &[u8], w: usize, h: usize) -> Vec<u8> {
-    let img = GrayImage::from_raw(w as u32, h as u32, map.to_vec()).expect("map size");
+fn to64_gray(map: Vec<u8>, w: usize, h: usize) -> Vec<u8> {
+    let img = GrayImage::from_raw(w as u32, h as u32, map).expect("map size");
     imageops::resize(&img, OBS_W as u32, OBS_H as u32, imageops::FilterType::Triangle).into_raw()
 }
 
@@ -175,11 +177,11 @@ impl Shaping {
             return Ok(StepMaps { map: vec![0; MAP_BYTES], shaping, score: 0.0, clip: clip as f32, p_jump: 0.0, zoomed: None });
         };
         self.ready = true;
-        let g = self.gauss.get_or_insert_with(|| Gaussian::new(w, h)).clone();
+        let g = Rc::clone(self.gauss.get_or_insert_with(|| Rc::new(Gaussian::new(w, h))));
         let score = intrinsic_reward(&m, &g, false);
         let p_jump = jump_probability(&m, self.kurtosis);
         let mut out = StepMaps {
-            map: to64_gray(&map_bytes(&m), w, h),
+            map: to64_gray(map_bytes(&m), w, h),
             shaping: self.gate.reward(clip, score) as f32,
             score: score as f32,
             clip: clip as f32,
@@ -216,7 +218,7 @@ impl Shaping {
         };
         Ok(Some(Zoomed {
             obs: to64_rgb(&z),
-            map: to64_gray(&map_bytes(&mz), w, h),
+            map: to64_gray(map_bytes(&mz), w, h),
             shaping: self.gate.zoomed_reward(if self.clip.is_some() { crop.window_mean } else { 0.0 }, zscore) as f32,
             score: zscore as f32,
             jump,

@@ -14,11 +14,7 @@ pub struct ClipReward {
     fills: VecDeque<f64>,
     len: usize,
     from_frame: usize,
-    base: f64,
-    scale: f64,
-    power: f64,
-    gain: f64,
-    centre: f64,
+    cfg: AnnotatorConfig,
 }
 
 impl ClipReward {
@@ -27,11 +23,7 @@ impl ClipReward {
             fills: VecDeque::with_capacity(cfg.zoom_frames),
             len: cfg.zoom_frames,
             from_frame: cfg.semantic_from_frame.min(cfg.zoom_frames - 1),
-            base: cfg.semantic_logit_base,
-            scale: cfg.semantic_logit_scale,
-            power: cfg.semantic_fill_power,
-            gain: cfg.sigmoid_gain,
-            centre: cfg.sigmoid_center,
+            cfg: cfg.clone(),
         }
     }
 
@@ -51,8 +43,8 @@ impl ClipReward {
         let missing = self.len - self.fills.len();
         let later: f64 = (self.from_frame..self.len).map(|i| if i < missing { 0.0 } else { self.fills[i - missing] }).sum();
         let mean = later / (self.len - self.from_frame) as f64;
-        let logit = self.base + self.scale * mean.powf(self.power);
-        1.0 / (1.0 + (-self.gain * (logit - self.centre)).exp())
+        let logit = self.cfg.semantic_logit(mean);
+        1.0 / (1.0 + (-self.cfg.sigmoid_gain * (logit - self.cfg.sigmoid_center)).exp())
     }
 }
 

@@ -15,9 +15,7 @@ use common::config::AnnotatorConfig;
 
 pub struct SemanticScorer {
     from_frame: usize,
-    base: f64,
-    scale: f64,
-    power: f64,
+    cfg: AnnotatorConfig,
     sigma: f64,
     integral: Vec<u32>,
     mask: Vec<f32>,
@@ -27,9 +25,7 @@ impl SemanticScorer {
     pub fn new(cfg: &AnnotatorConfig) -> Self {
         Self {
             from_frame: cfg.semantic_from_frame,
-            base: cfg.semantic_logit_base,
-            scale: cfg.semantic_logit_scale,
-            power: cfg.semantic_fill_power,
+            cfg: cfg.clone(),
             sigma: cfg.semantic_centre_sigma,
             integral: Vec::new(),
             mask: Vec::new(),
@@ -102,8 +98,8 @@ impl RelevanceScorer for SemanticScorer {
         "semantic"
     }
     fn score(&mut self, input: &ScoreInput, g: &Geometry) -> Result<Vec<f32>> {
-        let (base, scale, power) = (self.base, self.scale, self.power);
-        Ok(self.fills(input, g).into_iter().map(|f| (base + scale * (f as f64).powf(power)) as f32).collect())
+        let fills = self.fills(input, g);
+        Ok(fills.into_iter().map(|f| self.cfg.semantic_logit(f64::from(f)) as f32).collect())
     }
 }
 

@@ -137,6 +137,12 @@ impl Default for AnnotatorConfig {
 }
 
 impl AnnotatorConfig {
+    /// The `semantic` scorer's MineCLIP-like logit of a target fill in [0, 1]: base + scale·fill^power.
+    /// The annotator scores zoom clips with it; the actor's r_clip stand-in scores real clips.
+    pub fn semantic_logit(&self, fill: f64) -> f64 {
+        self.semantic_logit_base + self.semantic_logit_scale * fill.powf(self.semantic_fill_power)
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |k: &str, v: String, allowed: &str| Err(ConfigError(format!("annotator.{k} = {v} is not allowed: {allowed}")));
         if !["semantic", "torchscript"].contains(&self.scorer.as_str()) {
