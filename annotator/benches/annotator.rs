@@ -1,7 +1,8 @@
 //! `cargo bench -p annotator` (harness = false): annotation time per frame with the semantic
 //! scorer, U-Net maps/s batched vs batch 1 (cpu preset), service round-trip latency p50/p99.
-//! U-Net figures for each libtorch thread count in ANN_THREADS (default "1,2"); the service runs
-//! with the last one. Round trips with 1 and 4 client threads (each an actor: one request in flight).
+//! U-Net figures for each libtorch thread count in ANN_THREADS (default "1,2"), then with one
+//! thread × ANN_WORKERS replicas (default 2). The service runs with the config's threads and
+//! workers. Round trips with 1 and 4 client threads (each an actor: one request in flight).
 
 use annotator::annotate::Annotator;
 use annotator::collect::collect_part;
@@ -44,10 +45,21 @@ fn main() {
     let ck = Checkpoint { unet: ucfg, tasks: vec!["log".into()], epoch: 1, epochs: 1, losses: vec![] };
     let unet_dir = Layout::new(dir.path()).unet_dir();
     train::save(&unet_dir, &model, &ck).unwrap();
-    let engine = MapEngine::new(model, ck);
     let (w, h) = (cfg.world.render_width, cfg.world.render_height);
-    for &t in &threads {
+    // (libtorch threads, replicas): libtorch's own threads, then whole passes on threads of their own.
+    let workers: usize = std::env::var("ANN_WORKERS").ok().and_then(|s| s.parse().ok()).unwrap_or(2);
+    let mut cases: Vec<(i32, usize)> = threads.iter().map(|&t| (t, 1)).collect();
+    if workers > 1 {
+        cases.push((1, workers));
+    }
+    let mut model = Some(model);
+    for (t, k) in cases {
         tch::set_num_threads(t);
+        let (m, ck) = match model.take() {
+            Some(m) => (m, ck.clone()),
+            None => train::load_model(&unet_dir, tch::Device::Cpu).unwrap().unwrap(),
+        };
+        let engine = MapEngine::new(m, ck, k);
         for batch in [1usize, 8, 32, 64] {
             let reqs: Vec<MapRequest> =
                 samples.iter().cycle().take(batch).map(|s| MapRequest { task: TaskKind::Log, width: w, height: h, rgb: &s.rgb }).collect();
@@ -58,14 +70,13 @@ fn main() {
                 std::hint::black_box(engine.maps(&reqs));
                 n += batch;
             }
-            println!("U-Net cpu preset, {t} thread(s), batch {batch:>2}: {:.0} maps/s", n as f64 / t0.elapsed().as_secs_f64());
+            println!("U-Net cpu preset, {t} thread(s) × {k} worker(s), batch {batch:>2}: {:.0} maps/s", n as f64 / t0.elapsed().as_secs_f64());
         }
     }
-    drop(engine);
 
     // 3. Service round trip, 1 and 4 clients, one request in flight each.
-    let mut cfg = cfg;
-    cfg.annotator.torch_threads = *threads.last().unwrap() as usize;
+    // The service as users get it: the config's threads (1) and workers.
+    tch::set_num_threads(cfg.annotator.torch_threads as i32);
     let stop = Shutdown::manual();
     let (tx, rx) = std::sync::mpsc::channel();
     let server = {
@@ -84,9 +95,10 @@ fn main() {
         let mut rtt: Vec<f64> = handles.into_iter().flat_map(|h| h.join().unwrap()).collect();
         let secs = t0.elapsed().as_secs_f64();
         println!(
-            "service round trip, {clients} client(s) (256×160 frame in, map out, batch wait {} µs, {} thread(s)): p50 {:.2} ms, p99 {:.2} ms, {:.0} maps/s",
+            "service round trip, {clients} client(s) (256×160 frame in, map out, batch wait {} µs, {} thread(s) × {} worker(s)): p50 {:.2} ms, p99 {:.2} ms, {:.0} maps/s",
             cfg.annotator.serve_max_wait_us,
             cfg.annotator.torch_threads,
+            cfg.annotator.serve_workers,
             pct(&mut rtt, 0.5),
             pct(&mut rtt, 0.99),
             (rtt.len() + 20 * clients) as f64 / secs

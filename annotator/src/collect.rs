@@ -1,6 +1,8 @@
 //! Data collection (paper §3.2.2): a uniformly random agent in the built-in world, one frame kept
 //! every `collect_every` steps, at render resolution, with the world's semantic map beside it.
-//! Held-out frames come from a disjoint range of world seeds.
+//! Held-out frames come from a disjoint range of world seeds. With `collect_face_target` > 0, that
+//! share of the kept frames turns the camera toward the nearest target first (privileged
+//! positions, like the scripted policy), with a random offset inside the view.
 
 use crate::dataset::{self, FrameMeta, Layout, Sample, Split};
 use crate::progress;
@@ -60,7 +62,12 @@ pub fn collect_part(cfg: &Config, task: TaskKind, split: Split, part: usize, fra
                 }
                 // A hair off the agent's 10° grid: some exact poses hang world::render::trace
                 // (an axis-aligned ray from a cell boundary; reported to the world's owner).
-                let f = env.render_at(ag.eye(), ag.yaw + 1e-3, ag.pitch + 1e-3);
+                let (yaw, pitch) = if rng.random_bool(a.collect_face_target) {
+                    face_target(&env, &mut rng, cfg.world.fov_deg, cfg.world.render_width, cfg.world.render_height)
+                } else {
+                    (ag.yaw, ag.pitch)
+                };
+                let f = env.render_at(ag.eye(), yaw + 1e-3, pitch + 1e-3);
                 let meta = FrameMeta {
                     task: task.name().into(),
                     split,
@@ -83,6 +90,33 @@ pub fn collect_part(cfg: &Config, task: TaskKind, split: Split, part: usize, fra
         }
     }
     Ok(out)
+}
+
+/// The camera angles (degrees) that put the nearest target (an unsheared sheep for wool, else a
+/// target block found at reset) at a uniformly random place of the central 80 % of the view; the
+/// agent's own angles when there is none.
+fn face_target(env: &world::Env, rng: &mut impl Rng, fov_deg: f32, width: usize, height: usize) -> (f32, f32) {
+    let ag = env.agent();
+    let eye = ag.eye();
+    let points: Vec<[f32; 3]> = if env.task() == TaskKind::Wool {
+        env.sheep().iter().filter(|s| !s.sheared).map(|s| [s.body.pos[0], s.body.pos[1] + 0.6, s.body.pos[2]]).collect()
+    } else {
+        env.target_blocks().iter().map(|b| [b[0] as f32 + 0.5, b[1] as f32 + 0.5, b[2] as f32 + 0.5]).collect()
+    };
+    let d2 = |p: &[f32; 3]| (0..3).map(|i| (p[i] - eye[i]).powi(2)).sum::<f32>();
+    let Some(p) = points.iter().min_by(|a, b| d2(a).total_cmp(&d2(b))) else {
+        return (ag.yaw, ag.pitch);
+    };
+    let (dx, dy, dz) = (p[0] - eye[0], p[1] - eye[1], p[2] - eye[2]);
+    // The world's convention: yaw faces (−sin yaw, 0, cos yaw); positive pitch looks down.
+    let yaw = (-dx).atan2(dz).to_degrees();
+    let pitch = (-dy).atan2((dx * dx + dz * dz).sqrt()).to_degrees();
+    let half_v = 0.8 * 0.5 * fov_deg;
+    let aspect = width as f32 / height.max(1) as f32;
+    let half_h = 0.8 * ((0.5 * fov_deg).to_radians().tan() * aspect).atan().to_degrees();
+    let yaw = yaw + rng.random_range(-half_h..=half_h);
+    let pitch = (pitch + rng.random_range(-half_v..=half_v)).clamp(-world::env::PITCH_LIMIT, world::env::PITCH_LIMIT);
+    (yaw.rem_euclid(360.0), pitch)
 }
 
 pub fn frames_of(cfg: &Config, split: Split) -> usize {

@@ -11,6 +11,7 @@ pub mod explore;
 pub mod fuse;
 pub mod probe;
 pub mod progress;
+pub mod replicas;
 pub mod scorer;
 pub mod serve;
 pub mod text;

@@ -138,7 +138,7 @@ fn offline(cfg: &Config, a: &ProbeArgs, tasks: &[TaskKind], s: &mut ProbeSummary
     tch::set_num_threads(cfg.annotator.torch_threads as i32);
     let dir = Layout::new(&cfg.run.dir).unet_dir();
     let (model, ck) = train::load_model(&dir, tch::Device::Cpu)?.with_context(|| format!("no U-Net checkpoint under {}", dir.display()))?;
-    let engine = MapEngine::new(model, ck);
+    let engine = MapEngine::new(model, ck, 1);
     let mut maps = Vec::with_capacity(a.frames);
     for i in 0..a.frames {
         let (task, w, h, rgb) = probe_frame(a.actor, i, tasks);

@@ -5,6 +5,7 @@
 //! world's semantic map, which the agent must never see.
 
 use crate::dataset::Layout;
+use crate::replicas::Replicas;
 use crate::text::tokenize;
 use crate::train::{self, Checkpoint};
 use crate::unet::{self, Model};
@@ -42,12 +43,16 @@ pub struct MapEngine {
     pub model: Model,
     pub checkpoint: Checkpoint,
     tasks: Vec<TaskKind>,
+    replicas: Replicas,
 }
 
 impl MapEngine {
-    pub fn new(model: Model, checkpoint: Checkpoint) -> Self {
+    /// `workers` forward passes at once for large batches: the caller's thread and `workers − 1`
+    /// replicas (`annotator.serve_workers`).
+    pub fn new(model: Model, checkpoint: Checkpoint, workers: usize) -> Self {
         let tasks = checkpoint.task_kinds();
-        Self { model, checkpoint, tasks }
+        let replicas = Replicas::new(&model, workers.saturating_sub(1));
+        Self { model, checkpoint, tasks, replicas }
     }
 
     pub fn knows(&self, task: TaskKind) -> bool {
@@ -63,7 +68,7 @@ impl MapEngine {
         let frames: Vec<(&[u8], usize, usize)> = reqs.iter().map(|r| (&r.rgb[..r.width * r.height * 3], r.width, r.height)).collect();
         let images = unet::resize_frames(&frames, cfg.input);
         let ids: Vec<Tensor> = reqs.iter().map(|r| Tensor::from_slice(&tokenize(r.task.instruction(), cfg.max_tokens as usize)).view([1, -1])).collect();
-        let pred = self.model.predict(&images, &Tensor::cat(&ids, 0));
+        let pred = self.replicas.predict(&self.model, &images, &Tensor::cat(&ids, 0));
         let (w, h) = (reqs[0].width, reqs[0].height);
         if reqs.iter().all(|r| (r.width, r.height) == (w, h)) {
             // One size (the usual case): one resize for the whole batch.
@@ -84,6 +89,7 @@ impl MapEngine {
 /// Looks for a new checkpoint now and then; the trainer writes it by rename.
 struct Reloader {
     dir: PathBuf,
+    workers: usize,
     every: Duration,
     last_check: Instant,
     stamp: Option<SystemTime>,
@@ -106,7 +112,7 @@ impl Reloader {
         match train::load_model(&self.dir, tch::Device::Cpu) {
             Ok(Some((model, ck))) => {
                 tracing::info!(dir = %self.dir.display(), tasks = ?ck.tasks, epoch = ck.epoch, "serving U-Net maps");
-                *engine = Some(MapEngine::new(model, ck));
+                *engine = Some(MapEngine::new(model, ck, self.workers));
                 self.stamp = stamp;
             }
             Ok(None) => {}
@@ -172,13 +178,13 @@ pub fn serve(cfg: &Config, shutdown: &Shutdown, ready: impl FnOnce()) -> Result<
     let port = services.affordance_service()?;
     let server = port.server_builder().create().map_err(|e| anyhow::anyhow!("cannot create the affordance server: {e:?}"))?;
     let layout = Layout::new(&cfg.run.dir);
-    let mut reloader = Reloader { dir: layout.unet_dir(), every: Duration::from_secs_f64(a.serve_reload_s), last_check: Instant::now(), stamp: None };
+    let mut reloader = Reloader { dir: layout.unet_dir(), workers: a.serve_workers, every: Duration::from_secs_f64(a.serve_reload_s), last_check: Instant::now(), stamp: None };
     let mut engine: Option<MapEngine> = None;
     reloader.poll(&mut engine, true);
     if engine.is_none() {
         tracing::warn!(dir = %layout.unet_dir().display(), "no trained U-Net checkpoint: answering NOT_READY until `annotator train` writes one");
     }
-    tracing::info!(prefix = services.prefix(), max_batch = a.serve_max_batch, max_wait_us = a.serve_max_wait_us, "annotator serving");
+    tracing::info!(prefix = services.prefix(), max_batch = a.serve_max_batch, max_wait_us = a.serve_max_wait_us, workers = a.serve_workers, "annotator serving");
     ready();
     let max_wait = Duration::from_micros(a.serve_max_wait_us);
     let mut pending: Vec<(Active, Instant)> = Vec::with_capacity(a.serve_max_batch);

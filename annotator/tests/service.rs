@@ -134,14 +134,17 @@ fn concurrent_clients_get_one_at_a_time_maps_and_errors_for_bad_requests() {
     assert_eq!(seen.len(), CLIENTS * PER_CLIENT as usize);
     assert!(seen.values().all(|&n| n == 1), "a request was answered twice");
 
-    // One-at-a-time inference with the same checkpoint.
+    // One-at-a-time inference with the same checkpoint; the batch split over 3 replicas.
     let (model, ck) = train::load_model(&unet_dir, tch::Device::Cpu).unwrap().unwrap();
-    let engine = MapEngine::new(model, ck);
+    let engine = MapEngine::new(model, ck, 1);
+    let (model, ck) = train::load_model(&unet_dir, tch::Device::Cpu).unwrap().unwrap();
+    let split = MapEngine::new(model, ck, 3);
     let frames: Vec<(u64, Vec<u8>)> = answers.iter().map(|a| (a.0, frame(a.0))).collect();
     fn req(f: &[u8]) -> MapRequest<'_> {
         MapRequest { task: TaskKind::Log, width: FW, height: FH, rgb: f }
     }
-    let batched = engine.maps(&frames.iter().map(|(_, f)| req(f)).collect::<Vec<_>>());
+    assert!(frames.len() >= 3 * annotator::replicas::MIN_PART as usize, "too few frames to use every replica");
+    let batched = split.maps(&frames.iter().map(|(_, f)| req(f)).collect::<Vec<_>>());
     let (mut max_float, mut max_wire, mut differ) = (0f32, 0i32, 0usize);
     for (((seq, f), b), a) in frames.iter().zip(&batched).zip(&answers) {
         let single = &engine.maps(&[req(f)])[0];

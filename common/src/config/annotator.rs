@@ -21,6 +21,10 @@ pub struct AnnotatorConfig {
     /// Random-agent steps per episode, and keep every `collect_every`-th frame of it.
     pub collect_episode_steps: usize,
     pub collect_every: usize,
+    /// Share of kept frames whose camera is turned toward the nearest target (a random offset
+    /// keeps it anywhere in the view); 0 = the paper's plain random-agent frames. A random agent
+    /// rarely has a sheep in view (wool: 8 of 200 held-out frames), so its U-Net learns a dark map.
+    pub collect_face_target: f64,
     /// Frames per MCAP part file: the unit of resumption of collect and annotate.
     pub part_frames: usize,
 
@@ -88,6 +92,9 @@ pub struct AnnotatorConfig {
     /// Requests answered in one forward pass at most, and how long the first waits for company.
     pub serve_max_batch: usize,
     pub serve_max_wait_us: u64,
+    /// Forward passes at once, each on one libtorch thread, for batches of at least 8 frames a
+    /// pass (U-Net replicas on threads of their own; smaller batches stay on one thread).
+    pub serve_workers: usize,
     /// How often the service looks for a new U-Net checkpoint, in seconds.
     pub serve_reload_s: f64,
 }
@@ -101,6 +108,7 @@ impl Default for AnnotatorConfig {
             heldout_frames_per_task: 200,
             collect_episode_steps: 200,
             collect_every: 8,
+            collect_face_target: 0.0,
             part_frames: 250,
             window_frac: 0.15,
             grid: 9,
@@ -131,6 +139,7 @@ impl Default for AnnotatorConfig {
             strip_frames: 6,
             serve_max_batch: 32,
             serve_max_wait_us: 2000,
+            serve_workers: 2,
             serve_reload_s: 5.0,
         }
     }
@@ -181,6 +190,9 @@ impl AnnotatorConfig {
         if self.collect_every == 0 || self.collect_episode_steps == 0 || self.part_frames == 0 {
             return bad("collect_every/collect_episode_steps/part_frames", "0".into(), "at least 1");
         }
+        if !(self.collect_face_target >= 0.0 && self.collect_face_target <= 1.0) {
+            return bad("collect_face_target", self.collect_face_target.to_string(), "in [0, 1]");
+        }
         if !(16..=1024).contains(&self.unet_input) || self.unet_input % 16 != 0 {
             return bad("unet_input", self.unet_input.to_string(), "a multiple of 16 between 16 and 1024");
         }
@@ -204,6 +216,9 @@ impl AnnotatorConfig {
         }
         if !(1..=1024).contains(&self.serve_max_batch) {
             return bad("serve_max_batch", self.serve_max_batch.to_string(), "between 1 and 1024");
+        }
+        if !(1..=64).contains(&self.serve_workers) {
+            return bad("serve_workers", self.serve_workers.to_string(), "between 1 and 64");
         }
         if !(1..=64).contains(&self.torch_threads) {
             return bad("torch_threads", self.torch_threads.to_string(), "between 1 and 64");

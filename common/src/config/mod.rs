@@ -262,7 +262,7 @@ impl Default for Config {
             actor: ActorConfig {
                 count: 1,
                 use_annotator: true,
-                reward_form: RewardForm::Paper,
+                reward_form: RewardForm::Reference,
                 alpha: 1.0,
                 clip_reward: true,
                 kurtosis: KurtosisForm::Raw,

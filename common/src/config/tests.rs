@@ -47,6 +47,8 @@ fn impossible_values_are_refused() {
     assert!(e.contains("world.task") && e.contains("diamonds") && e.contains("wool"), "{e}");
     let e = Config::load(Some("huge"), None, &[]).unwrap_err().to_string();
     assert!(e.contains("huge") && e.contains("tiny"), "{e}");
+    let e = Config::load(None, None, &["annotator.collect_face_target=1.5".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.collect_face_target") && e.contains("1.5") && e.contains("[0, 1]"), "{e}");
     let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
     assert!(e.contains("section.key=value"), "{e}");
 }
