@@ -4,13 +4,14 @@
 # on the same held-out world seeds, next to the random policy.
 #
 #   deploy/experiment.sh [--tasks "log wool"] [--seeds "0 1 2"] [--steps 30000] [--actors 2]
-#                        [--preset cpu] [--episodes 50] [--out runs/experiment-<time>]
+#                        [--preset cpu] [--episodes 50] [--policy greedy|sample] [--out runs/experiment-<time>]
 #
+# --policy: how the trained policies act in the evaluation (greedy = the paper's argmax).
 # Tables: <out>/eval/results.md (every run) and <out>/summary.md (mean ± sd over seeds).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
-TASKS="log wool" SEEDS="0 1 2" STEPS=30000 ACTORS=2 PRESET=cpu EPISODES=50 OUT="runs/experiment-$(date +%Y%m%d-%H%M%S)"
+TASKS="log wool" SEEDS="0 1 2" STEPS=30000 ACTORS=2 PRESET=cpu EPISODES=50 POLICY=greedy OUT="runs/experiment-$(date +%Y%m%d-%H%M%S)"
 while [ $# -gt 0 ]; do
   case "$1" in
     --tasks) TASKS="$2"; shift 2 ;;
@@ -19,13 +20,15 @@ while [ $# -gt 0 ]; do
     --actors) ACTORS="$2"; shift 2 ;;
     --preset) PRESET="$2"; shift 2 ;;
     --episodes) EPISODES="$2"; shift 2 ;;
+    --policy) POLICY="$2"; shift 2 ;;
     --out) OUT="$2"; shift 2 ;;
-    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "experiment.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
+case "$POLICY" in greedy|sample) ;; *) echo "experiment.sh: --policy must be greedy or sample, not '$POLICY'" >&2; exit 2 ;; esac
 mkdir -p "$OUT"
-echo "experiment: tasks [$TASKS], seeds [$SEEDS], $STEPS env steps each, $ACTORS actors, preset $PRESET → $OUT" >&2
+echo "experiment: tasks [$TASKS], seeds [$SEEDS], $STEPS env steps each, $ACTORS actors, preset $PRESET, $POLICY evaluation → $OUT" >&2
 for task in $TASKS; do
   for seed in $SEEDS; do
     for variant in ls-imagine dreamerv3; do
@@ -35,7 +38,7 @@ for task in $TASKS; do
         echo "experiment: $task $variant seed $seed" >&2
         deploy/local.sh --actors "$ACTORS" --task "$task" --preset "$PRESET" --steps "$STEPS" --run-dir "$run" "${flags[@]}" \
           -- --set "run.seed=$seed" >"$OUT/$task-$variant-s$seed.log" 2>&1
-        deploy/eval.sh --run-dir "$run" --episodes "$EPISODES" --label "$variant-s$seed" --out "$OUT/eval/$task" >&2
+        deploy/eval.sh --run-dir "$run" --episodes "$EPISODES" --policy "$POLICY" --label "$variant-s$seed" --out "$OUT/eval/$task" >&2
         touch "$run/eval.done"
       fi
     done
