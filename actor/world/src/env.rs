@@ -139,6 +139,18 @@ pub struct Env {
     done: bool,
     success: bool,
     obs: Obs,
+    /// The last frame's blocks before the sheep were drawn, and what it was rendered from.
+    terrain: Frame,
+    terrain_key: Option<TerrainKey>,
+}
+
+/// Everything a terrain frame depends on, bit for bit.
+#[derive(Clone, Copy, PartialEq, Eq)]
+struct TerrainKey {
+    revision: u64,
+    eye: [u32; 3],
+    yaw: u32,
+    pitch: u32,
 }
 
 impl Env {
@@ -162,6 +174,8 @@ impl Env {
             done: false,
             success: false,
             obs: Obs { frame: Frame::new(cfg.render_width, cfg.render_height), obs: vec![0; cfg.obs_width * cfg.obs_height * 3] },
+            terrain: Frame::default(),
+            terrain_key: None,
             cfg,
         };
         env.reset(0);
@@ -352,7 +366,17 @@ impl Env {
 
     fn render_obs(&mut self) {
         let cam = self.agent.camera();
-        self.renderer.render(&self.world, &self.sheep, &cam, &mut self.obs.frame);
+        // The blocks' picture depends on the blocks and the camera only: a step that moved
+        // neither (noop, turning against the pitch limit, walking into a wall) reuses it.
+        let key = TerrainKey { revision: self.world.revision(), eye: cam.eye.map(f32::to_bits), yaw: cam.yaw.to_bits(), pitch: cam.pitch.to_bits() };
+        if self.terrain_key == Some(key) {
+            self.obs.frame.clone_from(&self.terrain);
+        } else {
+            self.renderer.render_terrain(&self.world, &cam, &mut self.obs.frame);
+            self.terrain.clone_from(&self.obs.frame);
+            self.terrain_key = Some(key);
+        }
+        self.renderer.draw_entities(&self.world, &self.sheep, &cam, &mut self.obs.frame);
         let (ow, oh) = (self.cfg.obs_width, self.cfg.obs_height);
         let f = &self.obs.frame;
         if f.width == ow && f.height == oh {

@@ -1,7 +1,17 @@
 //! Flat voxel storage plus column heights at three scales that the renderer uses to skip air.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use crate::biome::Biome;
 use crate::blocks::{self, Block};
+
+/// Source of world revisions: unique across all worlds of the process, so equal revisions mean
+/// equal blocks even after one world is cloned from another and both change.
+static NEXT_REVISION: AtomicU64 = AtomicU64::new(1);
+
+fn new_revision() -> u64 {
+    NEXT_REVISION.fetch_add(1, Ordering::Relaxed)
+}
 
 /// log2 of the sides of the square column groups with a stored top height: 1×1, 4×4, 16×16.
 pub const LEVEL_SHIFTS: [i32; 3] = [0, 2, 4];
@@ -24,6 +34,13 @@ pub struct World {
     tops_nz: [usize; 3],
     /// No block above this height (never lowered either).
     max_top: i32,
+    /// Per column `[lo, hi)`: the air between the top of the solid run that starts at y = 0
+    /// and the next block above it (hi infinite when none), index `x*sz + z`. Rays under tree
+    /// crowns and overhangs cross such columns without reading cells. Breaking a block leaves
+    /// it as is (the range stays air); placing one recomputes the column.
+    gaps: Vec<[f32; 2]>,
+    /// Renewed on every change of blocks or heights; copied by `clone`, which copies both.
+    revision: u64,
 }
 
 impl World {
@@ -43,6 +60,8 @@ impl World {
             max_top: -1,
             tops,
             tops_nz: LEVEL_SHIFTS.map(|s| groups(s).1),
+            gaps: vec![[0.0, f32::INFINITY]; sx * sz],
+            revision: new_revision(),
         }
     }
 
@@ -86,6 +105,27 @@ impl World {
         &self.tops[0]
     }
 
+    /// Equal revisions (of this world or any other) mean identical blocks and heights, so
+    /// identical renders from the same camera.
+    #[inline]
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    /// The per-column air gaps, index `x*sz + z` (see the field).
+    #[inline]
+    pub(crate) fn column_gaps(&self) -> &[[f32; 2]] {
+        &self.gaps
+    }
+
+    fn update_gap(&mut self, x: i32, z: i32) {
+        let base = self.index(x, 0, z);
+        let col = &self.blocks[base..base + self.h];
+        let lo = col.iter().position(|&b| b == blocks::AIR).unwrap_or(self.h);
+        let hi = col[lo..].iter().position(|&b| b != blocks::AIR).map_or(f32::INFINITY, |k| (lo + k) as f32);
+        self.gaps[x as usize * self.sz + z as usize] = [lo as f32, hi];
+    }
+
     #[inline]
     pub fn max_top(&self) -> i32 {
         self.max_top
@@ -111,14 +151,17 @@ impl World {
             return;
         }
         self.blocks[i] = b;
+        self.revision = new_revision();
         if b != blocks::AIR {
             self.raise_tops(x, y, z);
+            self.update_gap(x, z);
         }
     }
 
     /// Whole column from y = 0 upward, for the generator.
     pub(crate) fn column_mut(&mut self, x: usize, z: usize) -> &mut [Block] {
         let start = (x * self.sz + z) * self.h;
+        self.revision = new_revision();
         &mut self.blocks[start..start + self.h]
     }
 
@@ -126,12 +169,14 @@ impl World {
     pub(crate) fn rebuild_tops(&mut self) {
         self.tops.iter_mut().for_each(|t| t.iter_mut().for_each(|c| *c = 0.0));
         self.max_top = -1;
+        self.revision = new_revision();
         for x in 0..self.sx as i32 {
             for z in 0..self.sz as i32 {
                 let base = self.index(x, 0, z);
                 if let Some(y) = self.blocks[base..base + self.h].iter().rposition(|&b| b != blocks::AIR) {
                     self.raise_tops(x, y as i32, z);
                 }
+                self.update_gap(x, z);
             }
         }
     }

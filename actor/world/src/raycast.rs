@@ -75,9 +75,9 @@ impl<'w> Tracer<'w> {
         if cy0 < 0 {
             return Some(Hit { t: 0.0, block: blocks::BEDROCK, cell: self.c0, axis: 3, step: step[2] });
         }
-        let ray = Ray { o, d, inv: [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]], step, max_t, falling: step[1] < 0, above_all: self.above_all };
+        let ray = Ray { o, d, inv: [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]], max_t, falling: step[1] < 0, above_all: self.above_all };
         let (sx, sz) = (world.sx as i32, world.sz as i32);
-        let (cells, tops, h) = (world.raw(), world.column_tops(), world.h);
+        let (cells, tops, gaps, h) = (world.raw(), world.column_tops(), world.column_gaps(), world.h);
         let see_through = self.see_through;
         // Column index steps along x and z.
         let dcol = [step[0] as isize * world.sz as isize, step[2] as isize];
@@ -109,7 +109,8 @@ impl<'w> Tracer<'w> {
             // SAFETY: (cx, cz) is inside the world here (checked on entry and after every move)
             // and `col` is its column index.
             let top = unsafe { *tops.get_unchecked(col as usize) };
-            if y_low < top {
+            // SAFETY: as for `tops`, which has the same length.
+            if y_low < top && !in_gap(unsafe { *gaps.get_unchecked(col as usize) }, y_low, if ray.falling { y_enter } else { y_leave }) {
                 let found = scan(cells, col as usize * h, top, y_enter, y_leave, see_through, &ray, t, axis);
                 if let Some((y, t_hit, ax, b)) = found {
                     return (t_hit <= max_t).then_some(Hit { t: t_hit, block: b, cell: [cx, y, cz], axis: ax, step: if ax < 3 { step[ax] } else { 0 } });
@@ -136,8 +137,9 @@ impl<'w> Tracer<'w> {
             axis = if via_z { 2 } else { 0 };
             // In a new 4×4 group whose top is below the ray: try crossing whole groups.
             if ((cx ^ ox) | (cz ^ oz)) >> LEVEL_SHIFTS[1] != 0 && y_enter >= world.top_above(1, cx, cz) {
-                let moved = ray.skip_groups(world, &mut cx, &mut cz, &mut t, &mut axis)?;
-                if moved {
+                // By value, so the walk's state is not forced into memory.
+                if let Some((nx, nz, nt, na)) = ray.skip_groups(world, cx, cz, t)? {
+                    (cx, cz, t, axis) = (nx, nz, nt, na);
                     y_enter = o[1] + d[1] * t;
                     tx = exit_t(step[0], cx, 1, o[0], ray.inv[0]);
                     tz = exit_t(step[2], cz, 1, o[2], ray.inv[2]);
@@ -146,6 +148,14 @@ impl<'w> Tracer<'w> {
             }
         }
     }
+}
+
+/// The cells a ray meets between heights `y_low` and `y_high` in a column are all in its air
+/// gap: for a falling ray they are floor(y_leave)..=floor(y_enter) (see `scan`), for a rising
+/// one floor(y_enter)..=floor(y_leave), and the gap's bounds are integers.
+#[inline]
+fn in_gap(gap: [f32; 2], y_low: f32, y_high: f32) -> bool {
+    y_low >= gap[0] && y_high < gap[1]
 }
 
 /// Cells of one column (index of y = 0: `base`) in ray order between the heights where the ray
@@ -196,7 +206,8 @@ struct Ray {
     o: [f32; 3],
     d: [f32; 3],
     inv: [f32; 3],
-    step: [i32; 3],
+    // No `step`: copying the signs into the struct cost a store-forwarding stall per ray;
+    // `skip_groups` recomputes the two it needs.
     max_t: f32,
     falling: bool,
     above_all: f32,
@@ -204,12 +215,16 @@ struct Ray {
 
 impl Ray {
     /// From column (cx, cz) at distance t, crosses 4×4 and 16×16 column groups that lie wholly
-    /// below the ray. Returns whether it moved, or None when the ray is done (past max_t, out
-    /// of the world, above every block).
-    fn skip_groups(&self, world: &World, cx: &mut i32, cz: &mut i32, t: &mut f32, axis: &mut usize) -> Option<bool> {
-        let (o, d, step) = (self.o, self.d, self.step);
+    /// below the ray. Returns the new column, distance and axis crossed when it moved, or None
+    /// when the ray is done (past max_t, out of the world, above every block).
+    #[allow(clippy::option_option)]
+    fn skip_groups(&self, world: &World, cx: i32, cz: i32, t: f32) -> Option<Option<(i32, i32, f32, usize)>> {
+        let (o, d) = (self.o, self.d);
+        let step = [sign(d[0]), 0, sign(d[2])];
         let mut level = 1usize;
         let mut moved = false;
+        let (mut cx, mut cz, mut t, mut axis) = (cx, cz, t, 0usize);
+        let (cx, cz, t, axis) = (&mut cx, &mut cz, &mut t, &mut axis);
         loop {
             let size = 1i32 << LEVEL_SHIFTS[level];
             let (kx, kz) = (*cx & !(size - 1), *cz & !(size - 1));
@@ -226,7 +241,7 @@ impl Ray {
                     level = 1;
                     continue;
                 }
-                return Some(moved);
+                return Some(moved.then_some((*cx, *cz, *t, *axis)));
             }
             if !self.falling && y_enter >= self.above_all {
                 return None;

@@ -110,22 +110,37 @@ impl Renderer {
     }
 
     pub fn render(&self, world: &World, sheep: &[Sheep], cam: &Camera, out: &mut Frame) {
+        self.render_terrain(world, cam, out);
+        self.draw_entities(world, sheep, cam, out);
+    }
+
+    /// The blocks alone: a function of the world's blocks (its revision) and the camera only,
+    /// so a caller may keep it and skip tracing when neither changed.
+    pub fn render_terrain(&self, world: &World, cam: &Camera, out: &mut Frame) {
         let (w, h) = (self.width, self.height);
         if out.width != w || out.height != h || out.rgb.len() != w * h * 3 {
             *out = Frame::new(w, h);
         }
-        let (f, r, u) = basis(cam.yaw, cam.pitch);
+        let view = self.view(world, cam);
+        let tracer = Tracer::new(world, cam.eye, view.fog.max_t, view.fog.in_water);
+        self.pixels(&tracer, view.basis, &view.fog, out);
+    }
+
+    /// Draws the sheep over a frame of [`Renderer::render_terrain`] from the same camera.
+    pub fn draw_entities(&self, world: &World, sheep: &[Sheep], cam: &Camera, out: &mut Frame) {
+        let view = self.view(world, cam);
+        for s in sheep {
+            self.draw_sheep(s, cam, view.basis, view.fog.in_water, view.fog.max_t, view.fog.start, out);
+        }
+    }
+
+    fn view(&self, world: &World, cam: &Camera) -> View {
         let eye = cam.eye;
         let in_water = world.get(eye[0].floor() as i32, eye[1].floor() as i32, eye[2].floor() as i32) == blocks::WATER;
         let max_t = if in_water { UNDERWATER_VIEW } else { self.view_distance };
         let fog_start = if in_water { 0.0 } else { 0.4 * max_t };
         let fog_scale = 1.0 / (max_t - fog_start);
-        let fog = Fog { max_t, start: fog_start, scale: fog_scale, in_water };
-        let tracer = Tracer::new(world, eye, max_t, in_water);
-        self.pixels(&tracer, (f, r, u), &fog, out);
-        for s in sheep {
-            self.draw_sheep(s, cam, (f, r, u), in_water, max_t, fog_start, out);
-        }
+        View { basis: basis(cam.yaw, cam.pitch), fog: Fog { max_t, start: fog_start, scale: fog_scale, in_water } }
     }
 
     /// Traces and shades every pixel (sheep come after).
@@ -135,19 +150,10 @@ impl Renderer {
         for ((ray, rgb), (class, depth)) in pixels {
             let d = to_world(*ray, f, r, u);
             let (colour, c, t) = match tracer.trace(d) {
-                None => (sky_colour(d[1], fog.in_water), semantic::SKY, fog.max_t),
-                Some(hit) => {
-                    let texel = self.shade_block(&hit, eye, d);
-                    let k = ((hit.t - fog.start) * fog.scale).clamp(0.0, 1.0);
-                    // Mixing with weight 0 returns the texel exactly: the sky is only needed in fog.
-                    let colour = if k > 0.0 { mix(texel, sky_colour(d[1], fog.in_water), k) } else { texel };
-                    (colour, hit.block, hit.t)
-                }
+                None => (to_u8(sky_colour(d[1], fog.in_water)), semantic::SKY, fog.max_t),
+                Some(hit) => (self.shade_block(&hit, eye, d, fog), hit.block, hit.t),
             };
-            // Colours are in 0..=255 by construction, so the plain integer cast is exact.
-            rgb[0] = colour[0] as i32 as u8;
-            rgb[1] = colour[1] as i32 as u8;
-            rgb[2] = colour[2] as i32 as u8;
+            rgb.copy_from_slice(&colour);
             *class = c;
             *depth = t;
         }
@@ -157,17 +163,33 @@ impl Renderer {
         self.mip_dist.iter().take_while(|&&d| t > d).count()
     }
 
-    fn shade_block(&self, hit: &Hit, eye: [f32; 3], d: [f32; 3]) -> [f32; 3] {
+    fn shade_block(&self, hit: &Hit, eye: [f32; 3], d: [f32; 3], fog: &Fog) -> [u8; 3] {
+        let k = ((hit.t - fog.start) * fog.scale).clamp(0.0, 1.0);
         let p = [eye[0] + d[0] * hit.t, eye[1] + d[1] * hit.t, eye[2] + d[2] * hit.t];
-        let (face, u, v, shade) = match hit.axis {
-            0 => (FACE_SIDE, frac(p[2]), 1.0 - frac(p[1]), 0.8),
-            2 => (FACE_SIDE, frac(p[0]), 1.0 - frac(p[1]), 0.65),
-            1 if hit.step < 0 => (FACE_TOP, frac(p[0]), frac(p[2]), 1.0),
-            1 => (FACE_BOTTOM, frac(p[0]), frac(p[2]), 0.5),
-            _ => return [20.0, 20.0, 20.0],
+        // Variants index `texture::LIT_SHADE`.
+        let (face, variant, u, v) = match hit.axis {
+            0 => (FACE_SIDE, 1, frac(p[2]), 1.0 - frac(p[1])),
+            2 => (FACE_SIDE, 2, frac(p[0]), 1.0 - frac(p[1])),
+            1 if hit.step < 0 => (FACE_TOP, 0, frac(p[0]), frac(p[2])),
+            1 => (FACE_BOTTOM, 3, frac(p[0]), frac(p[2])),
+            _ => return to_u8(self.fogged([20.0, 20.0, 20.0], k, d, fog)),
         };
-        let tx = self.textures.sample(hit.block, face, u, v, self.mip_level(hit.t));
-        [tx[0] as f32 * shade, tx[1] as f32 * shade, tx[2] as f32 * shade]
+        let offset = texture::texel_offset(u, v, self.mip_level(hit.t));
+        if k > 0.0 {
+            let tx = self.textures.texel(hit.block, face, offset);
+            let shade = texture::LIT_SHADE[variant];
+            to_u8(self.fogged([tx[0] as f32 * shade, tx[1] as f32 * shade, tx[2] as f32 * shade], k, d, fog))
+        } else {
+            // Unfogged: the shaded texel as `to_u8` writes it, from the table.
+            let c = self.textures.lit(hit.block, variant, offset);
+            [c[0], c[1], c[2]]
+        }
+    }
+
+    /// A block colour in fog of weight `k` (mixing with weight 0 returns it exactly).
+    #[inline]
+    fn fogged(&self, colour: [f32; 3], k: f32, d: [f32; 3], fog: &Fog) -> [f32; 3] {
+        if k > 0.0 { mix(colour, sky_colour(d[1], fog.in_water), k) } else { colour }
     }
 
     /// Screen rectangle [x0, x1) × [y0, y1) that may show the sheep; None when off screen.
@@ -253,6 +275,12 @@ impl Renderer {
     }
 }
 
+/// Camera basis and fog of one frame.
+struct View {
+    basis: ([f32; 3], [f32; 3], [f32; 3]),
+    fog: Fog,
+}
+
 /// View-distance fog of one frame.
 struct Fog {
     max_t: f32,
@@ -279,6 +307,12 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
 #[inline]
 fn mix(a: [f32; 3], b: [f32; 3], k: f32) -> [f32; 3] {
     [a[0] + (b[0] - a[0]) * k, a[1] + (b[1] - a[1]) * k, a[2] + (b[2] - a[2]) * k]
+}
+
+/// Colours are in 0..=255 by construction, so the plain integer cast is exact.
+#[inline]
+fn to_u8(c: [f32; 3]) -> [u8; 3] {
+    [c[0] as i32 as u8, c[1] as i32 as u8, c[2] as i32 as u8]
 }
 
 #[inline]

@@ -12,8 +12,22 @@ pub const FACE_TOP: usize = 0;
 pub const FACE_SIDE: usize = 1;
 pub const FACE_BOTTOM: usize = 2;
 
+/// Face shading per `Lit` variant: top, side facing x, side facing z, bottom.
+pub const LIT_SHADE: [f32; 4] = [1.0, 0.8, 0.65, 0.5];
+const LIT_FACE: [usize; 4] = [FACE_TOP, FACE_SIDE, FACE_SIDE, FACE_BOTTOM];
+const MISSING: [u8; 4] = [255, 0, 255, 0];
+
 pub struct Textures {
     texels: Vec<[u8; 4]>,
+    /// Per block and `LIT_SHADE` variant: each texel times its shade, as the renderer writes an
+    /// unfogged pixel (`(c as f32 * shade) as i32 as u8`), so near pixels skip the arithmetic.
+    lit: Vec<[u8; 4]>,
+}
+
+#[inline]
+fn lit_texel(c: [u8; 4], shade: f32) -> [u8; 4] {
+    let f = |v: u8| (v as f32 * shade) as i32 as u8;
+    [f(c[0]), f(c[1]), f(c[2]), 0]
 }
 
 fn hash(a: u32, b: u32, c: u32, d: u32) -> u32 {
@@ -115,22 +129,95 @@ impl Textures {
                 }
             }
         }
-        Textures { texels }
+        let mut lit = vec![[0u8; 4]; NUM_BLOCKS * 4 * PER_FACE];
+        for b in 0..NUM_BLOCKS {
+            for (variant, (&face, &shade)) in LIT_FACE.iter().zip(&LIT_SHADE).enumerate() {
+                for i in 0..PER_FACE {
+                    lit[(b * 4 + variant) * PER_FACE + i] = lit_texel(texels[(b * 3 + face) * PER_FACE + i], shade);
+                }
+            }
+        }
+        Textures { texels, lit }
     }
 
     /// Texel at face coordinates `u, v` in [0, 1) for mip `level` (0 = 16×16 … 4 = 1×1).
     #[inline]
     pub fn sample(&self, b: Block, face: usize, u: f32, v: f32, level: usize) -> [u8; 4] {
-        let size = TEX >> level;
-        let tu = ((u * size as f32) as usize).min(size - 1);
-        let tv = ((v * size as f32) as usize).min(size - 1);
-        let i = (b as usize * 3 + face) * PER_FACE + LEVEL_OFFSET[level] + tv * size + tu;
-        self.texels.get(i).copied().unwrap_or([255, 0, 255, 0])
+        self.texel(b, face, texel_offset(u, v, level))
     }
+
+    /// Texel `offset` (from [`texel_offset`]) of a block face.
+    #[inline]
+    pub fn texel(&self, b: Block, face: usize, offset: usize) -> [u8; 4] {
+        self.texels.get((b as usize * 3 + face) * PER_FACE + offset).copied().unwrap_or(MISSING)
+    }
+
+    /// The same texel shaded for `LIT_SHADE[variant]`, as [`lit_texel`] writes it.
+    #[inline]
+    pub fn lit(&self, b: Block, variant: usize, offset: usize) -> [u8; 4] {
+        match self.lit.get((b as usize * 4 + variant) * PER_FACE + offset) {
+            Some(&c) => c,
+            None => lit_texel(MISSING, LIT_SHADE[variant]),
+        }
+    }
+}
+
+/// Index of the texel at face coordinates `u, v` in [0, 1) for mip `level` within a face.
+#[inline]
+pub fn texel_offset(u: f32, v: f32, level: usize) -> usize {
+    let size = (TEX >> level) as i32;
+    // Through i32, which x86-64 converts in one instruction (usize needs a range fix-up); the
+    // clamp gives what `as usize` then `min` gave for every input, NaN and negatives included.
+    let tu = ((u * size as f32) as i32).clamp(0, size - 1) as usize;
+    let tv = ((v * size as f32) as i32).clamp(0, size - 1) as usize;
+    LEVEL_OFFSET[level] + tv * size as usize + tu
+}
+
+impl Textures {
 }
 
 impl Default for Textures {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The texel index as it was computed through `as usize` and `min`.
+    fn offset_via_usize(u: f32, v: f32, level: usize) -> usize {
+        let size = TEX >> level;
+        let tu = ((u * size as f32) as usize).min(size - 1);
+        let tv = ((v * size as f32) as usize).min(size - 1);
+        LEVEL_OFFSET[level] + tv * size + tu
+    }
+
+    #[test]
+    fn texel_offset_matches_usize_form_on_every_input_kind() {
+        let mut xs = vec![0.0, -0.0, 1.0, -1e-7, 1.0 - 1e-7, 0.999_999_94, 1e-30, -5.0, 3.0, 1e12, -1e12, f32::NAN, f32::INFINITY, f32::NEG_INFINITY];
+        xs.extend((0..=2000).map(|i| i as f32 / 2000.0));
+        for level in 0..LEVELS {
+            for &u in &xs {
+                for &v in xs.iter().step_by(7) {
+                    assert_eq!(texel_offset(u, v, level), offset_via_usize(u, v, level), "u {u} v {v} level {level}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lit_table_is_texel_times_shade() {
+        let t = Textures::new();
+        for b in 0..NUM_BLOCKS as Block + 2 {
+            for (variant, (&face, &shade)) in LIT_FACE.iter().zip(&LIT_SHADE).enumerate() {
+                for i in 0..PER_FACE {
+                    let c = t.texel(b, face, i);
+                    let want: Vec<u8> = c[..3].iter().map(|&x| (x as f32 * shade) as i32 as u8).collect();
+                    assert_eq!(t.lit(b, variant, i)[..3], want[..], "block {b} variant {variant} texel {i}");
+                }
+            }
+        }
     }
 }
