@@ -44,7 +44,9 @@ if [ "$RESUME" = 1 ] && [ ! -d "$RUN_DIR/checkpoint" ] && [ ! -d "$RUN_DIR/episo
 fi
 
 "$ROOT/deploy/setup.sh"
-export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+# Actors and annotator run one libtorch thread; the learner sets its own (learner.torch_threads),
+# and with other processes on the same cores its idle OpenMP threads must sleep, not spin.
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-PASSIVE}
 if [ -n "${LSI_BIN_DIR:-}" ]; then
   BIN="$LSI_BIN_DIR"
 elif [ "$PROFILE" = release ]; then

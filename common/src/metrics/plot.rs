@@ -113,18 +113,17 @@ fn to_points(s: &Series) -> Vec<(f64, f64)> {
     s.iter().map(|(&step, &v)| (step as f64, v)).collect()
 }
 
-/// Starts from the first value rather than zero, so the curve needs no bias correction.
+/// Debiased, as TensorBoard's: started from zero and divided by 1 − weightⁿ, so the first points
+/// weigh as much as later ones (started from the first value, a curve stays near it for ~10
+/// points: a run's first random episodes would look like its policy's).
 fn ema(points: &[(f64, f64)], weight: f64) -> Vec<(f64, f64)> {
-    let mut acc = None;
+    let (mut acc, mut debias) = (0.0, 1.0);
     points
         .iter()
         .map(|&(x, y)| {
-            let s = match acc {
-                None => y,
-                Some(prev) => weight * prev + (1.0 - weight) * y,
-            };
-            acc = Some(s);
-            (x, s)
+            acc = weight * acc + (1.0 - weight) * y;
+            debias *= weight;
+            (x, acc / (1.0 - debias))
         })
         .collect()
 }
@@ -338,7 +337,8 @@ mod tests {
     fn metrics_ema_and_bad_figures() {
         assert_eq!(
             ema(&[(0.0, 1.0), (1.0, 3.0), (2.0, 3.0)], 0.5),
-            vec![(0.0, 1.0), (1.0, 2.0), (2.0, 2.5)]
+            // (0.5·1)/0.5, (0.25·1 + 0.5·3)/0.75, (0.125·1 + 0.25·3 + 0.5·3)/0.875
+            vec![(0.0, 1.0), (1.0, 1.75 / 0.75), (2.0, 2.375 / 0.875)]
         );
         let dir = tempfile::tempdir().unwrap();
         MetricsLog::open(dir.path()).unwrap().flush().unwrap();
