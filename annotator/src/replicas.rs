@@ -2,28 +2,43 @@
 //!
 //! libtorch's own intra-op threads lose at the U-Net's small tensors: two of them are 4× slower
 //! than one at batch 1 and only 1.2× faster at batch 64 (docs/annotator.md, Benchmarks). Whole
-//! forward passes over parts of the batch, each on one libtorch thread, scale instead.
+//! parts of the batch, each on one libtorch thread, scale instead. A part is the whole pipeline
+//! (resize in, forward, resize out), since the resizes cost as much as the forward pass.
 
 use crate::unet::Model;
 use std::cell::Cell;
 use std::sync::mpsc;
 use std::thread::JoinHandle;
-use tch::Tensor;
+use world::TaskKind;
 
 /// The smallest part of a batch worth a thread of its own.
-pub const MIN_PART: i64 = 8;
+pub const MIN_PART: usize = 8;
 
-type Job = (u64, Tensor, Tensor);
+/// One frame to map, owned so that it can go to another thread.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub task: TaskKind,
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<u8>,
+}
+
+/// Maps in [0, 1] at each frame's size, in order, from one model.
+pub type Pipeline = fn(&Model, &[Frame]) -> Vec<Vec<f32>>;
+
+type Job = (u64, Vec<Frame>);
 
 struct Replica {
     job: Option<mpsc::Sender<Job>>,
-    done: mpsc::Receiver<(u64, Tensor)>,
+    done: mpsc::Receiver<(u64, Vec<Vec<f32>>)>,
     handle: Option<JoinHandle<()>>,
 }
 
-/// `main` runs on the caller's thread; the replicas (copies of its weights) on threads of their own.
+/// The caller's model runs the first part on the caller's thread; the replicas (copies of its
+/// weights) the others on threads of their own.
 pub struct Replicas {
     replicas: Vec<Replica>,
+    pipeline: Pipeline,
     /// Tags each call's jobs, so that a result left over from a call that unwound is never taken
     /// for this call's.
     call: Cell<u64>,
@@ -31,7 +46,7 @@ pub struct Replicas {
 
 impl Replicas {
     /// `extra` more copies of `main`'s weights, each on its own thread (0: the caller's thread only).
-    pub fn new(main: &Model, extra: usize) -> Self {
+    pub fn new(main: &Model, extra: usize, pipeline: Pipeline) -> Self {
         let replicas = (0..extra)
             .map(|k| {
                 let mut copy = Model::new(&main.net.cfg, main.vs.device());
@@ -44,8 +59,8 @@ impl Replicas {
                         // OpenMP's thread count is per thread: a new thread would start at the
                         // process default, not at the caller's one.
                         tch::set_num_threads(1);
-                        for (call, images, ids) in job_rx {
-                            if done_tx.send((call, copy.predict(&images, &ids))).is_err() {
+                        for (call, frames) in job_rx {
+                            if done_tx.send((call, pipeline(&copy, &frames))).is_err() {
                                 break;
                             }
                         }
@@ -54,44 +69,53 @@ impl Replicas {
                 Replica { job: Some(job_tx), done: done_rx, handle: Some(handle) }
             })
             .collect();
-        Self { replicas, call: Cell::new(0) }
+        Self { replicas, pipeline, call: Cell::new(0) }
     }
 
-    /// `model.predict` over the batch, split into parts of at least [`MIN_PART`] frames across the
-    /// caller and the replicas; the same maps as one pass, in the same order.
-    pub fn predict(&self, main: &Model, images: &Tensor, ids: &Tensor) -> Tensor {
-        let n = images.size()[0];
-        let parts = (n / MIN_PART).clamp(1, self.replicas.len() as i64 + 1);
+    /// The pipeline over `frames`, split into parts of at least [`MIN_PART`] frames across the
+    /// caller and the replicas; the same maps as one part, in the same order.
+    pub fn maps(&self, main: &Model, frames: Vec<Frame>) -> Vec<Vec<f32>> {
+        let n = frames.len();
+        let parts = (n / MIN_PART).clamp(1, self.replicas.len() + 1);
         if parts == 1 {
-            return main.predict(images, ids);
+            return (self.pipeline)(main, &frames);
         }
         let call = self.call.get() + 1;
         self.call.set(call);
-        let len = (n + parts - 1) / parts;
-        let part = |k: i64| {
-            let (start, l) = (k * len, len.min(n - k * len));
-            (images.narrow(0, start, l).contiguous(), ids.narrow(0, start, l).contiguous())
-        };
-        // A replica whose thread died (a panic in its forward pass) hands its part back to the
-        // caller's model, so one failure costs speed, not answers.
-        let sent: Vec<Option<&Replica>> = (1..parts)
-            .map(|k| {
-                let r = &self.replicas[k as usize - 1];
-                let (x, i) = part(k);
-                r.job.as_ref().and_then(|tx| tx.send((call, x, i)).ok()).map(|_| r)
+        let len = n.div_ceil(parts);
+        let mut chunks: Vec<Vec<Frame>> = Vec::with_capacity(parts);
+        let mut rest = frames;
+        while rest.len() > len {
+            let tail = rest.split_off(len);
+            chunks.push(rest);
+            rest = tail;
+        }
+        chunks.push(rest);
+        let mut chunks = chunks.into_iter();
+        let first = chunks.next().expect("at least one part");
+        // A replica whose thread has died (a panic in its pipeline) refuses the job, and the
+        // caller's model does that part: one failure costs that batch's answers (the server
+        // catches the panic and answers FAILED), not the later ones.
+        let sent: Vec<Result<&Replica, Vec<Frame>>> = chunks
+            .zip(&self.replicas)
+            .map(|(c, r)| match &r.job {
+                Some(tx) => tx.send((call, c)).map(|_| r).map_err(|e| e.0 .1),
+                None => Err(c),
             })
             .collect();
-        let (first, first_ids) = part(0);
-        let mut out = vec![main.predict(&first, &first_ids)];
-        for (k, r) in sent.into_iter().enumerate() {
-            let local = || {
-                let (x, i) = part(k as i64 + 1);
-                main.predict(&x, &i)
+        let mut out = (self.pipeline)(main, &first);
+        for s in sent {
+            let part = match &s {
+                Ok(r) => r.done.iter().find(|(c, _)| *c == call).map(|(_, m)| m),
+                Err(_) => None,
             };
-            let result = r.and_then(|r| r.done.iter().find(|(c, _)| *c == call).map(|(_, t)| t));
-            out.push(result.unwrap_or_else(local));
+            match (part, s) {
+                (Some(m), _) => out.extend(m),
+                (None, Err(frames)) => out.extend((self.pipeline)(main, &frames)),
+                (None, Ok(_)) => panic!("a U-Net thread stopped with its part of the batch"),
+            }
         }
-        Tensor::cat(&out, 0)
+        out
     }
 }
 

@@ -5,7 +5,7 @@
 //! world's semantic map, which the agent must never see.
 
 use crate::dataset::Layout;
-use crate::replicas::Replicas;
+use crate::replicas::{Frame, Replicas};
 use crate::text::tokenize;
 use crate::train::{self, Checkpoint};
 use crate::unet::{self, Model};
@@ -51,7 +51,7 @@ impl MapEngine {
     /// replicas (`annotator.serve_workers`).
     pub fn new(model: Model, checkpoint: Checkpoint, workers: usize) -> Self {
         let tasks = checkpoint.task_kinds();
-        let replicas = Replicas::new(&model, workers.saturating_sub(1));
+        let replicas = Replicas::new(&model, workers.saturating_sub(1), pipeline);
         Self { model, checkpoint, tasks, replicas }
     }
 
@@ -59,31 +59,39 @@ impl MapEngine {
         self.tasks.contains(&task)
     }
 
-    /// Maps in [0, 1] at each request's size, from one batched forward pass.
+    /// Maps in [0, 1] at each request's size: one batched pipeline, split across the workers
+    /// when the batch is large.
     pub fn maps(&self, reqs: &[MapRequest]) -> Vec<Vec<f32>> {
-        if reqs.is_empty() {
-            return Vec::new();
-        }
-        let cfg = &self.model.net.cfg;
-        let frames: Vec<(&[u8], usize, usize)> = reqs.iter().map(|r| (&r.rgb[..r.width * r.height * 3], r.width, r.height)).collect();
-        let images = unet::resize_frames(&frames, cfg.input);
-        let ids: Vec<Tensor> = reqs.iter().map(|r| Tensor::from_slice(&tokenize(r.task.instruction(), cfg.max_tokens as usize)).view([1, -1])).collect();
-        let pred = self.replicas.predict(&self.model, &images, &Tensor::cat(&ids, 0));
-        let (w, h) = (reqs[0].width, reqs[0].height);
-        if reqs.iter().all(|r| (r.width, r.height) == (w, h)) {
-            // One size (the usual case): one resize for the whole batch.
-            let m = unet::resize(&pred.unsqueeze(1), h as i64, w as i64).clamp(0.0, 1.0).to_kind(Kind::Float);
-            let all = Vec::<f32>::try_from(m.flatten(0, -1)).expect("f32 maps");
-            return all.chunks(w * h).map(<[f32]>::to_vec).collect();
-        }
-        reqs.iter()
-            .enumerate()
-            .map(|(i, r)| {
-                let m = unet::resize(&pred.get(i as i64).view([1, 1, cfg.input, cfg.input]), r.height as i64, r.width as i64);
-                Vec::<f32>::try_from(m.clamp(0.0, 1.0).flatten(0, -1).to_kind(Kind::Float)).expect("f32 map")
-            })
-            .collect()
+        let frames = reqs.iter().map(|r| Frame { task: r.task, width: r.width, height: r.height, rgb: r.rgb[..r.width * r.height * 3].to_vec() }).collect();
+        self.replicas.maps(&self.model, frames)
     }
+}
+
+/// Resize in, one forward pass, resize out, for a batch of frames.
+fn pipeline(model: &Model, frames: &[Frame]) -> Vec<Vec<f32>> {
+    if frames.is_empty() {
+        return Vec::new();
+    }
+    let cfg = &model.net.cfg;
+    let sized: Vec<(&[u8], usize, usize)> = frames.iter().map(|f| (&f.rgb[..], f.width, f.height)).collect();
+    let images = unet::resize_frames(&sized, cfg.input);
+    let ids: Vec<Tensor> = frames.iter().map(|f| Tensor::from_slice(&tokenize(f.task.instruction(), cfg.max_tokens as usize)).view([1, -1])).collect();
+    let pred = model.predict(&images, &Tensor::cat(&ids, 0));
+    let (w, h) = (frames[0].width, frames[0].height);
+    if frames.iter().all(|f| (f.width, f.height) == (w, h)) {
+        // One size (the usual case): one resize for the whole batch.
+        let m = unet::resize(&pred.unsqueeze(1), h as i64, w as i64).clamp(0.0, 1.0).to_kind(Kind::Float);
+        let all = Vec::<f32>::try_from(m.flatten(0, -1)).expect("f32 maps");
+        return all.chunks(w * h).map(<[f32]>::to_vec).collect();
+    }
+    frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let m = unet::resize(&pred.get(i as i64).view([1, 1, cfg.input, cfg.input]), f.height as i64, f.width as i64);
+            Vec::<f32>::try_from(m.clamp(0.0, 1.0).flatten(0, -1).to_kind(Kind::Float)).expect("f32 map")
+        })
+        .collect()
 }
 
 /// Looks for a new checkpoint now and then; the trainer writes it by rename.

@@ -143,7 +143,7 @@ fn concurrent_clients_get_one_at_a_time_maps_and_errors_for_bad_requests() {
     fn req(f: &[u8]) -> MapRequest<'_> {
         MapRequest { task: TaskKind::Log, width: FW, height: FH, rgb: f }
     }
-    assert!(frames.len() >= 3 * annotator::replicas::MIN_PART as usize, "too few frames to use every replica");
+    assert!(frames.len() >= 3 * annotator::replicas::MIN_PART, "too few frames to use every replica");
     let batched = split.maps(&frames.iter().map(|(_, f)| req(f)).collect::<Vec<_>>());
     let (mut max_float, mut max_wire, mut differ) = (0f32, 0i32, 0usize);
     for (((seq, f), b), a) in frames.iter().zip(&batched).zip(&answers) {

@@ -130,7 +130,10 @@ pub fn resize_frames(frames: &[(&[u8], usize, usize)], size: i64) -> Tensor {
     // Frames of one size (the render size, the usual case) go through one resize call.
     if let Some(&(_, w, h)) = frames.first() {
         if frames.len() > 1 && frames.iter().all(|f| (f.1, f.2) == (w, h)) {
-            let bytes: Vec<u8> = frames.iter().flat_map(|f| f.0[..w * h * 3].iter().copied()).collect();
+            let mut bytes = Vec::with_capacity(frames.len() * w * h * 3);
+            for f in frames {
+                bytes.extend_from_slice(&f.0[..w * h * 3]);
+            }
             let x = Tensor::from_slice(&bytes).view([frames.len() as i64, h as i64, w as i64, 3]).permute([0, 3, 1, 2]).to_kind(Kind::Float);
             return resize(&x, size, size).round().clamp(0.0, 255.0).to_kind(Kind::Uint8);
         }
