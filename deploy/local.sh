@@ -4,7 +4,7 @@
 # the built-in world under a small supervisor that restarts a crashed actor or annotator, stops
 # everything on Ctrl-C/SIGTERM (or when the learner fails) and prints a status line.
 #
-#   deploy/local.sh --actors N [--task log|water|sand|wool|iron] [--preset paper|cpu|tiny]
+#   deploy/local.sh --actors N [--task water|log|sand|wool|iron] [--preset cpu|paper|tiny]
 #                   [--steps TOTAL_ENV_STEPS] [--run-dir DIR] [--resume] [--no-long-term]
 #                   [--no-intrinsic] [--no-annotator] [--debug] [-- extra --set k=v ...]
 #
@@ -14,7 +14,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-ACTORS=1 TASK=log PRESET=cpu STEPS=0 RUN_DIR="" PROFILE=release RESUME=0 ANNOTATOR=1 EXTRA=() ABLATE=()
+ACTORS=1 TASK=water PRESET=cpu STEPS=0 RUN_DIR="" PROFILE=release RESUME=0 ANNOTATOR=1 EXTRA=() ABLATE=()
 usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in

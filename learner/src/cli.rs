@@ -39,6 +39,12 @@ pub enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Redraw a run's curves (<run dir>/plots/*.png) from its metrics, as the learner does at
+    /// every checkpoint.
+    Plots {
+        #[arg(long)]
+        run_dir: PathBuf,
+    },
     /// Load a directory of MCAP episodes into a replay and print its digest and size as JSON.
     Digest {
         /// Directory holding *.mcap episodes (e.g. <run dir>/episodes).

@@ -16,6 +16,16 @@ fn kind_figure(kind: &str, title: &str, file: &str, names: &[&str]) -> Figure {
     }
 }
 
+/// `learner plots`: the curves of a run that may have stopped; a run dir without metrics is an error.
+pub fn redraw(run_dir: &Path) -> anyhow::Result<()> {
+    if !run_dir.join("metrics").join(common::metrics::JSONL_NAME).is_file() {
+        anyhow::bail!("{} has no metrics/{}: not a run dir, or no update was made yet", run_dir.display(), common::metrics::JSONL_NAME);
+    }
+    draw(run_dir);
+    tracing::info!(dir = %run_dir.join("plots").display(), "curves drawn");
+    Ok(())
+}
+
 /// Draw the main training curves; a failure is logged, never fatal (plots are for people).
 pub fn draw(run_dir: &Path) {
     let figures = [

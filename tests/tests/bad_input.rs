@@ -76,6 +76,16 @@ fn actor_modes_name_what_is_missing() {
 }
 
 #[test]
+fn learner_plots_names_a_dir_without_metrics() {
+    let run = Run::new("badplots", 1);
+    let missing = run.path().join("no-such-run");
+    let out = Command::new(tests::bin("learner")).args(["plots", "--run-dir"]).arg(&missing).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && !err.contains("panicked"), "{err}");
+    assert!(err.lines().any(|l| l.starts_with("error") && l.contains("no-such-run") && l.contains("metrics")), "{err}");
+}
+
+#[test]
 fn local_sh_refuses_bad_flags() {
     for (args, needle) in [
         (vec!["--actors", "zero"], "--actors"),

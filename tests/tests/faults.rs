@@ -15,7 +15,7 @@ const T: Duration = Duration::from_secs(180);
 fn local(tmp: &Path, run: &Path, resume: bool) -> LocalSh {
     let log = std::fs::OpenOptions::new().create(true).append(true).open(tmp.join("local.log")).unwrap();
     let mut cmd = Command::new(workspace_root().join("deploy/local.sh"));
-    cmd.args(["--actors", "2", "--preset", "tiny", "--no-annotator", "--steps", "4000", "--run-dir"]).arg(run);
+    cmd.args(["--actors", "2", "--preset", "tiny", "--task", "log", "--no-annotator", "--steps", "4000", "--run-dir"]).arg(run);
     if resume {
         cmd.arg("--resume");
     }

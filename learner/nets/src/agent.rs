@@ -67,7 +67,8 @@ metrics!(
     value_mean,
     return_scale,
     imag_reward_mean,
-    // Fraction of imagined transitions that were long-term.
+    // Fraction of imagined transitions that were long-term (parallel pathway: fraction of main
+    // transitions that started a branch sequence).
     jump_rate,
     imag_delta_mean,
     actor_grad_norm,
@@ -146,9 +147,8 @@ pub fn policy_step(encoder: &Encoder, rssm: &Rssm, actor: &Actor, input: &Policy
 
 fn check_pathway(b: &BehaviourConfig) -> Result<()> {
     match b.pathway.as_str() {
-        "series" => Ok(()),
-        "parallel" => bail!("behaviour.pathway = \"parallel\" is not implemented in nets; use \"series\""),
-        other => bail!("behaviour.pathway = {other:?} is unknown; allowed: series"),
+        "series" | "parallel" => Ok(()),
+        other => bail!("behaviour.pathway = {other:?} is unknown; allowed: series, parallel"),
     }
 }
 

@@ -1,12 +1,13 @@
 //! Behaviour learning (paper §3.4, Eq. 9–10; reference §6): a categorical actor, a two-hot
 //! critic with a slow EMA copy, trained on mixed imagination.
 
-use crate::dist::{categorical_entropy, unimix_logits, TwoHot, BINS};
+use crate::dist::{categorical_entropy, sample_index, unimix_logits, TwoHot, BINS};
 use crate::heads::Head;
 use crate::imagination::{imagine, ImagineSettings, Imagined};
+use crate::parallel::imagine_parallel;
 use crate::layers::OutInit;
 use crate::optim::Adam;
-use crate::returns::{lambda_return, trajectory_weights, PercentileEma};
+use crate::returns::{lambda_return, lambda_return_cut, sequence_weights, trajectory_weights, PercentileEma};
 use crate::rssm::LatentState;
 use crate::world_model::WorldModel;
 use common::config::{BehaviourConfig, ModelConfig};
@@ -39,7 +40,7 @@ impl Actor {
     /// a ~ exp(log_probs) for log-probs [.., 12] already computed.
     pub fn sample_from(log_probs: &Tensor) -> Tensor {
         let shape = log_probs.size();
-        log_probs.exp().reshape([-1, ACTIONS]).multinomial(1, true).reshape(&shape[..shape.len() - 1])
+        sample_index(&log_probs.exp().reshape([-1, ACTIONS])).reshape(&shape[..shape.len() - 1])
     }
 
     /// argmax π(·|s) (greedy evaluation).
@@ -63,11 +64,28 @@ impl Critic {
 /// `log_probs` [H, M, A] (with grad), `action` [H, M] i64, `adv` the (normalised) advantage,
 /// `jump`, `weight` [H, M]. The entropy is neither masked nor weighted (reference §6).
 pub fn actor_loss(log_probs: &Tensor, action: &Tensor, adv: &Tensor, jump: &Tensor, weight: &Tensor, entropy: f64) -> (Tensor, Tensor) {
+    actor_loss_live(log_probs, action, adv, jump, weight, entropy, None)
+}
+
+/// [`actor_loss`] where only the positions with `live` [H, M] = 1 belong to a sequence (the
+/// parallel pathway's branch rows before their start): the others add no entropy bonus either.
+pub fn actor_loss_live(log_probs: &Tensor, action: &Tensor, adv: &Tensor, jump: &Tensor, weight: &Tensor, entropy: f64, live: Option<&Tensor>) -> (Tensor, Tensor) {
     let logp = log_probs.gather(-1, &action.unsqueeze(-1), false).squeeze_dim(-1);
     let coef = ((-jump + 1.0) * weight * adv).detach();
     let ent = categorical_entropy(log_probs);
-    let loss = (-(coef * logp) - &ent * entropy).mean(Kind::Float);
-    (loss, ent.mean(Kind::Float))
+    let loss = match live {
+        None => (-(coef * logp) - &ent * entropy).mean(Kind::Float),
+        Some(l) => (-(coef * logp) - &ent * l * entropy).mean(Kind::Float),
+    };
+    (loss, live_mean(&ent, live))
+}
+
+/// Mean of `x` over the live positions (all of them without a mask).
+fn live_mean(x: &Tensor, live: Option<&Tensor>) -> Tensor {
+    match live {
+        None => x.mean(Kind::Float),
+        Some(l) => (x * l).sum(Kind::Float) / l.sum(Kind::Float).clamp_min(1.0),
+    }
 }
 
 /// Eq. 9 plus the slow-critic regulariser: mean of w_t·[−ln p(R_t|ŝ_t) − ln p(v_slow(ŝ_t)|ŝ_t)].
@@ -93,6 +111,8 @@ pub struct Behaviour {
     pub norm: PercentileEma,
     pub cfg: BehaviourConfig,
     pub allow_jumps: bool,
+    /// The parallel imagination pathway (`behaviour.pathway = "parallel"`) instead of the series.
+    pub parallel: bool,
 }
 
 impl Behaviour {
@@ -119,6 +139,7 @@ impl Behaviour {
             norm: PercentileEma::new(device),
             cfg: b.clone(),
             allow_jumps: !m.no_long_term,
+            parallel: b.pathway == "parallel",
         })
     }
 
@@ -148,13 +169,26 @@ impl Behaviour {
         self.targets_from(twohot.mean(&self.critic.head.forward(&im.feat)), im)
     }
 
-    /// [`Behaviour::targets`] from critic values [L, M] already computed.
-    fn targets_from(&self, value: Tensor, im: &Imagined) -> (Tensor, Tensor, Tensor) {
+    /// [`Behaviour::targets`] from critic values [L, M] already computed (any values: tests
+    /// use it to see which values reach which returns).
+    pub fn targets_from(&self, value: Tensor, im: &Imagined) -> (Tensor, Tensor, Tensor) {
         let h = im.g.size()[0];
         let cont = 1.0 - im.end.narrow(0, 1, h);
-        let ret = lambda_return(&im.g, &im.delta, &cont, &value, self.cfg.gamma, self.cfg.lambda);
-        let w = trajectory_weights(&im.end, self.cfg.gamma);
+        let (gamma, lambda) = (self.cfg.gamma, self.cfg.lambda);
+        let (ret, w) = match &im.sequences {
+            None => (lambda_return(&im.g, &im.delta, &cont, &value, gamma, lambda), trajectory_weights(&im.end, gamma)),
+            Some(sq) => (lambda_return_cut(&im.g, &im.delta, &cont, &value, gamma, lambda, &sq.cut), sequence_weights(&im.end, &sq.live, gamma)),
+        };
         (ret, value, w)
+    }
+
+    /// Imagination by the configured pathway.
+    pub fn imagine(&self, wm: &WorldModel, start: &LatentState) -> Imagined {
+        if self.parallel {
+            imagine_parallel(wm, &self.actor, start, self.settings())
+        } else {
+            imagine(wm, &self.actor, start, self.settings())
+        }
     }
 
     /// One actor-critic update from the (detached) start states. Returns [`BEH_TERMS`] as 0-d tensors.
@@ -162,7 +196,7 @@ impl Behaviour {
         self.update_slow();
         // Only the actor's log-probs keep a graph through imagination (the world model runs
         // without one): the actor loss reuses them instead of a second actor pass.
-        let im = imagine(wm, &self.actor, start, self.settings());
+        let im = self.imagine(wm, start);
         // One critic pass over all L states, with grad: detached it gives the values of the
         // targets, its first H rows the critic loss (the critic is unchanged in between).
         let c_logits = self.critic.head.forward(&im.feat);
@@ -171,23 +205,36 @@ impl Behaviour {
         let feat = im.feat.narrow(0, 0, h);
         let base = value.narrow(0, 0, h);
         let w = w.narrow(0, 0, h);
-        let scale = if self.cfg.return_norm { self.norm.update(&ret) } else { Tensor::ones([], (Kind::Float, ret.device())) };
+        // Parallel pathway: only live positions count (branch rows before their start do not).
+        let live = im.sequences.as_ref().map(|sq| sq.live.narrow(0, 0, h));
+        let scale = match (&live, self.cfg.return_norm) {
+            (_, false) => Tensor::ones([], (Kind::Float, ret.device())),
+            (None, true) => self.norm.update(&ret),
+            (Some(l), true) => self.norm.update(&ret.masked_select(&l.to_kind(Kind::Bool))),
+        };
         let adv = (&ret - &base) / &scale;
-        let (a_loss, ent) = actor_loss(&im.log_probs, &im.action, &adv, &im.jump, &w, self.cfg.entropy);
+        let (a_loss, ent) = actor_loss_live(&im.log_probs, &im.action, &adv, &im.jump, &w, self.cfg.entropy, live.as_ref());
         let a_norm = self.actor_opt.step(&a_loss);
         let slow_mode = tch::no_grad(|| wm.twohot.mean(&self.slow.head.forward(&feat)));
         let c_loss = critic_loss(&wm.twohot, &c_logits.narrow(0, 0, h), &ret, &slow_mode, &w);
         let c_norm = self.critic_opt.step(&c_loss);
+        // r̂ is read at the reached state ŝ_{t+1}; the parallel jump rate is the fraction of main
+        // transitions that spawned a branch.
+        let reached = im.sequences.as_ref().map(|sq| sq.live.narrow(0, 1, h));
+        let jump_rate = match &im.sequences {
+            None => im.jump.mean(Kind::Float),
+            Some(sq) => sq.spawn.mean(Kind::Float),
+        };
         vec![
             a_loss.detach(),
             c_loss.detach(),
             ent.detach(),
-            ret.mean(Kind::Float),
-            base.mean(Kind::Float),
+            live_mean(&ret, live.as_ref()),
+            live_mean(&base, live.as_ref()),
             scale,
-            im.reward.mean(Kind::Float),
-            im.jump.mean(Kind::Float),
-            im.delta.mean(Kind::Float),
+            live_mean(&im.reward, reached.as_ref()),
+            jump_rate,
+            live_mean(&im.delta, live.as_ref()),
             a_norm,
             c_norm,
         ]

@@ -52,14 +52,29 @@ impl Decoder {
 
     /// feat [N, F] → float [N, 4, 64, 64] (channels [r, g, b, map]), ~[0, 1].
     pub fn forward(&self, feat: &Tensor) -> Tensor {
+        self.forward_shifted(feat, 0.5)
+    }
+
+    /// The reconstruction − 0.5, i.e. on the scale of the encoder's centred input (the loss
+    /// compares the two without shifting either).
+    pub fn forward_centered(&self, feat: &Tensor) -> Tensor {
+        self.forward_shifted(feat, 0.0)
+    }
+
+    /// The last layer's bias and the output shift are one broadcast add: oneDNN's bias gradient
+    /// for a 4-channel transposed convolution is a slow reference kernel, autograd's sum is not.
+    fn forward_shifted(&self, feat: &Tensor, shift: f64) -> Tensor {
         let n = feat.size()[0];
         let mut x = self.linear.forward(feat).reshape([n, MINRES, MINRES, self.top]).permute([0, 3, 1, 2]);
         for s in &self.stages {
-            x = x.conv_transpose2d(&s.w, s.bias.as_ref(), [2, 2], [1, 1], [0, 0], 1, [1, 1]);
+            x = x.conv_transpose2d::<Tensor>(&s.w, None, [2, 2], [1, 1], [0, 0], 1, [1, 1]);
             if let Some((w, b)) = &s.norm {
                 x = channel_norm(&x, w, b).silu();
             }
+            if let Some(b) = &s.bias {
+                x = x + (b + shift).reshape([1, -1, 1, 1]);
+            }
         }
-        x + 0.5
+        x
     }
 }

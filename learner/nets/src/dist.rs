@@ -89,9 +89,19 @@ pub fn onehot_sample_st(log_probs: &Tensor) -> Tensor {
     let probs = log_probs.exp();
     let shape = probs.size();
     let classes = *shape.last().unwrap();
-    let idx = probs.detach().reshape([-1, classes]).multinomial(1, true);
+    let idx = sample_index(&probs.detach().reshape([-1, classes]));
     let sample = idx.one_hot(classes).to_kind(Kind::Float).reshape(&shape);
     &sample + &probs - probs.detach()
+}
+
+/// One index per row of `probs` [N, C] drawn from it: i64 [N, 1]. The same draw as libtorch's
+/// `multinomial(1, true)` (its one-sample path is argmax(p / q), q ~ Exp(1), from the same
+/// generator), without its validity checks, which cost three reductions and three host reads
+/// per call (device syncs on CUDA), several per imagined step.
+pub fn sample_index(probs: &Tensor) -> Tensor {
+    let mut q = probs.empty_like();
+    let _ = q.exponential_(1.0);
+    (probs / q).argmax(-1, true)
 }
 
 /// Straight-through mode (argmax as one-hot).

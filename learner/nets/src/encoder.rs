@@ -57,7 +57,13 @@ impl Encoder {
 
     /// `img` float [N,4,64,64] in [0,1] (see [`image_channels`]), `obs_reward` [N] → [N, embed_dim].
     pub fn forward(&self, img: &Tensor, obs_reward: &Tensor) -> Tensor {
-        let mut x = img - 0.5;
+        self.forward_centered(&(img - 0.5), obs_reward)
+    }
+
+    /// [`Encoder::forward`] of img − 0.5 already computed (the world-model loss reuses it as the
+    /// decoder's target, so the frames are shifted once).
+    pub fn forward_centered(&self, centered: &Tensor, obs_reward: &Tensor) -> Tensor {
+        let mut x = centered.shallow_clone();
         for s in &self.stages {
             // k4 s2 with TF "same" padding on an even input is a symmetric pad of 1.
             x = channel_norm(&x.conv2d::<Tensor>(&s.w, None, [2, 2], [1, 1], [1, 1], 1), &s.ln_w, &s.ln_b).silu();

@@ -25,6 +25,26 @@ pub struct Imagined {
     pub reward: Tensor,
     /// e(ŝ_t), the end (death) probability [L, M]
     pub end: Tensor,
+    /// Where each row's independent sequences lie (parallel pathway only; None for series,
+    /// whose every row is one sequence from position 0).
+    pub sequences: Option<Sequences>,
+}
+
+/// The sequence layout of a parallel imagination ([`crate::parallel::imagine_parallel`]): rows
+/// 0..M are the main (short-term) sequences, rows M..2M the branch sequences, row M + m holding
+/// the sequence started from the post-jump state of main row m's first jump.
+#[derive(Debug)]
+pub struct Sequences {
+    /// M, the number of main rows.
+    pub main: i64,
+    /// 1 where position t of a row belongs to a live sequence [L, 2M] (main rows: always; branch
+    /// rows: from the post-jump state on).
+    pub live: Tensor,
+    /// 1 where ŝ_{t+1} is a main row's jump state, at which the λ-return of the states before it
+    /// ends (it bootstraps from v(ŝ_{t+1}) and nothing later) [H, 2M].
+    pub cut: Tensor,
+    /// 1 where main row m spawned its branch at state ŝ_t (the branch starts at t + 1) [H, M].
+    pub spawn: Tensor,
 }
 
 /// Settings of one imagination (from `BehaviourConfig`).
@@ -47,6 +67,17 @@ struct Step {
     end: Option<Tensor>,
 }
 
+/// The jump rule at states with features `feat` [M, F]: ĵ = [p·(1−e) > 0.5] ∧ [U < jump_prob],
+/// with p the jump head's and e the end head's mean. Returns (ĵ as bool [M], e [M]).
+pub(crate) fn jump_rule(wm: &WorldModel, feat: &Tensor, jump_prob: f64) -> (Tensor, Tensor) {
+    let m = feat.size()[0];
+    let p = wm.jump.as_ref().expect("jump head exists").forward_flag(feat).sigmoid();
+    let e = wm.end.forward_flag(feat).sigmoid();
+    let u = Tensor::rand([m], (Kind::Float, feat.device()));
+    let cond = (p * (-&e + 1.0)).gt(0.5).logical_and(&u.lt(jump_prob));
+    (cond, e)
+}
+
 /// One transition from `state` (feat `feat`) given the action `a` sampled at it. No graph.
 fn transition(wm: &WorldModel, actor: &Actor, state: &LatentState, feat: &Tensor, a: &Tensor, jumps_on: bool, s: &ImagineSettings) -> Step {
     let device = wm.device();
@@ -58,10 +89,7 @@ fn transition(wm: &WorldModel, actor: &Actor, state: &LatentState, feat: &Tensor
     let mut g = Tensor::zeros([m], (Kind::Float, device));
     let mut end = None;
     if jumps_on {
-        let p = wm.jump.as_ref().unwrap().forward_flag(feat).sigmoid();
-        let e = wm.end.forward_flag(feat).sigmoid();
-        let u = Tensor::rand([m], (Kind::Float, device));
-        let cond = (p * (-&e + 1.0)).gt(0.5).logical_and(&u.lt(s.jump_prob));
+        let (cond, e) = jump_rule(wm, feat, s.jump_prob);
         end = Some(e);
         let idx = cond.nonzero().squeeze_dim(1);
         let k = idx.size()[0];
@@ -132,6 +160,6 @@ pub fn imagine(wm: &WorldModel, actor: &Actor, start: &LatentState, s: ImagineSe
         let g_short = &reward;
         let g_long = &g_jump + (((&delta - 1.0) * s.gamma.ln()).exp() * &reward);
         let g = g_long.where_self(&jump.to_kind(Kind::Bool), g_short);
-        Imagined { feat, log_probs, action: Tensor::stack(&actions, 0), jump, delta, g, reward, end }
+        Imagined { feat, log_probs, action: Tensor::stack(&actions, 0), jump, delta, g, reward, end, sequences: None }
     })
 }

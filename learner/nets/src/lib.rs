@@ -11,6 +11,7 @@ pub mod heads;
 pub mod imagination;
 pub mod layers;
 pub mod optim;
+pub mod parallel;
 pub mod returns;
 pub mod rssm;
 pub mod weights;

@@ -26,6 +26,33 @@ pub fn lambda_return(g: &Tensor, delta: &Tensor, cont: &Tensor, value: &Tensor, 
     Tensor::stack(&out, 0)
 }
 
+/// [`lambda_return`] whose λ-trace ends where `cut` [H, M] is 1: there R_t bootstraps from
+/// v(ŝ_{t+1}) alone, so no value after ŝ_{t+1} reaches R_t or any earlier return (the parallel
+/// pathway's main sequences end their credit at the jump state).
+pub fn lambda_return_cut(g: &Tensor, delta: &Tensor, cont: &Tensor, value: &Tensor, gamma: f64, lambda: f64, cut: &Tensor) -> Tensor {
+    let h = g.size()[0];
+    let disc = (delta * gamma.ln()).exp() * cont;
+    let lam: Tensor = (1.0 - cut) * lambda;
+    let mut next = value.get(h);
+    let mut out = Vec::with_capacity(h as usize);
+    for k in (0..h).rev() {
+        let (v1, l) = (value.get(k + 1), lam.get(k));
+        next = g.get(k) + disc.get(k) * (&v1 * (1.0 - &l) + &next * &l);
+        out.push(next.shallow_clone());
+    }
+    out.reverse();
+    Tensor::stack(&out, 0)
+}
+
+/// [`trajectory_weights`] for rows whose sequence starts later: `live` [L, M] is 1 from a row's
+/// first state on. w_t = 0 before it, 1 at it, then Π γ(1 − e_k) over the live states only.
+pub fn sequence_weights(end: &Tensor, live: &Tensor, gamma: f64) -> Tensor {
+    let l = end.size()[0];
+    let before = live.narrow(0, 0, l - 1);
+    let step = (1.0 - end.narrow(0, 0, l - 1)) * gamma * &before + (1.0 - &before);
+    Tensor::cat(&[Tensor::ones_like(&end.narrow(0, 0, 1)), step], 0).cumprod(0, Kind::Float) * live
+}
+
 /// w_t = Π_{k<t} γ(1 − e_k), w_0 = 1: the probability-weighted discount of reaching ŝ_t
 /// (reference §6; it deliberately does not include γ^Δ). end [L, M] → [L, M].
 pub fn trajectory_weights(end: &Tensor, gamma: f64) -> Tensor {

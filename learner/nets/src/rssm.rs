@@ -171,7 +171,8 @@ impl Rssm {
         let reset = g[0].sigmoid();
         let cand = (reset * &g[1]).tanh();
         let update = (&g[2] - 1.0).sigmoid();
-        &update * cand + (1.0 - &update) * h
+        // update·cand + (1 − update)·h in one op.
+        h.lerp_tensor(&cand, &update)
     }
 
     /// Projection of 13-d actions through the input layer's action columns; linear, so a whole
@@ -181,10 +182,17 @@ impl Rssm {
         action13.linear::<Tensor>(&self.img_in.w.narrow(1, sc, ACTION_DIM), None)
     }
 
-    /// Deter after one transition, with the action already projected.
-    fn step_deter(&self, prev: &LatentState, action_proj: &Tensor) -> Tensor {
+    /// The input layer's stoch columns and the posterior layer's deter columns. Taken once per
+    /// sequence in `observe`: a view made per step would cost, in the backward pass, one
+    /// full-size zero weight gradient per step (NarrowBackward) instead of one in all.
+    fn step_weights(&self) -> (Tensor, Tensor) {
         let sc = self.stoch * self.classes;
-        let z = prev.stoch.flatten(-2, -1).linear::<Tensor>(&self.img_in.w.narrow(1, 0, sc), None);
+        (self.img_in.w.narrow(1, 0, sc), self.obs_out.w.narrow(1, 0, self.deter))
+    }
+
+    /// Deter after one transition, with the action already projected; `w_z` from [`Rssm::step_weights`].
+    fn step_deter(&self, prev: &LatentState, action_proj: &Tensor, w_z: &Tensor) -> Tensor {
+        let z = prev.stoch.flatten(-2, -1).linear::<Tensor>(w_z, None);
         let x = self.img_in.norm_act(&(z + action_proj));
         self.gru(&x, &prev.deter)
     }
@@ -192,7 +200,7 @@ impl Rssm {
     /// Prior step ŝ′ = (h′ = f(h, z, a), ẑ′ ~ p(ẑ′ | h′)); `action13` [N, 13] (the jump token for
     /// the long-term transition).
     pub fn img_step(&self, prev: &LatentState, action13: &Tensor) -> LatentState {
-        let deter = self.step_deter(prev, &self.project_action(action13));
+        let deter = self.step_deter(prev, &self.project_action(action13), &self.step_weights().0);
         let logits = self.prior_logits(&deter);
         let stoch = onehot_sample_st(&logits);
         LatentState { deter, logits, stoch }
@@ -203,8 +211,8 @@ impl Rssm {
         embed.linear::<Tensor>(&self.obs_out.w.narrow(1, self.deter, self.embed), None)
     }
 
-    fn posterior(&self, deter: &Tensor, embed_proj: &Tensor) -> (Tensor, Tensor) {
-        let d = deter.linear::<Tensor>(&self.obs_out.w.narrow(1, 0, self.deter), None);
+    fn posterior(&self, deter: &Tensor, embed_proj: &Tensor, w_d: &Tensor) -> (Tensor, Tensor) {
+        let d = deter.linear::<Tensor>(w_d, None);
         let logits = self.stat(&self.obs_out.norm_act(&(d + embed_proj)), &self.obs_stat);
         let stoch = onehot_sample_st(&logits);
         (logits, stoch)
@@ -212,7 +220,7 @@ impl Rssm {
 
     /// Posterior z ~ q(z | h, e) from the prior's deter and the embedding (reference obs_step).
     pub fn obs_step(&self, deter: &Tensor, embed: &Tensor) -> LatentState {
-        let (logits, stoch) = self.posterior(deter, &self.project_embed(embed));
+        let (logits, stoch) = self.posterior(deter, &self.project_embed(embed), &self.step_weights().1);
         LatentState { deter: deter.shallow_clone(), logits, stoch }
     }
 
@@ -222,18 +230,26 @@ impl Rssm {
     pub fn observe(&self, embed: &Tensor, action13: &Tensor, is_first: &Tensor) -> (LatentState, Tensor) {
         let (b, t) = (embed.size()[0], embed.size()[1]);
         let first = is_first.to_kind(Kind::Float);
-        let act_proj = self.project_action(&(action13 * (-&first + 1.0).unsqueeze(-1)));
-        let emb_proj = self.project_embed(embed);
+        // Unbound once (not `select`ed per step), so the backward stacks the per-step gradients
+        // once instead of scattering each into a zero tensor of the whole sequence.
+        let act_proj = self.project_action(&(action13 * (-&first + 1.0).unsqueeze(-1))).unbind(1);
+        let emb_proj = self.project_embed(embed).unbind(1);
+        let (w_z, w_d) = self.step_weights();
         let init = self.initial(b);
         let mut prev = init.clone();
+        // Which steps reset any row (one small host read): the others skip the select, which
+        // would be the identity there.
+        let resets: Vec<f32> = Vec::try_from(first.sum_dim_intlist(0, false, Kind::Float).to_device(tch::Device::Cpu)).expect("is_first is [B, T] float");
         let (mut deters, mut logits, mut stochs) = (Vec::new(), Vec::new(), Vec::new());
         for k in 0..t {
-            let f = first.select(1, k);
-            if k > 0 {
-                prev = prev.select(&f, &init);
+            if k > 0 && resets[k as usize] > 0.0 {
+                // Only deter and stoch feed the next step; prev's logits are never read.
+                let f = first.select(1, k).to_kind(Kind::Bool).unsqueeze(-1);
+                prev.deter = init.deter.where_self(&f, &prev.deter);
+                prev.stoch = init.stoch.where_self(&f.unsqueeze(-1), &prev.stoch);
             }
-            let deter = self.step_deter(&prev, &act_proj.select(1, k));
-            let (l, z) = self.posterior(&deter, &emb_proj.select(1, k));
+            let deter = self.step_deter(&prev, &act_proj[k as usize], &w_z);
+            let (l, z) = self.posterior(&deter, &emb_proj[k as usize], &w_d);
             prev = LatentState { deter: deter.shallow_clone(), logits: l.shallow_clone(), stoch: z.shallow_clone() };
             deters.push(deter);
             logits.push(l);

@@ -2,7 +2,7 @@
 
 use crate::batch::TrainBatch;
 use crate::decoder::Decoder;
-use crate::dist::{bernoulli_log_prob, categorical_kl, mse_log_prob, TwoHot, BINS};
+use crate::dist::{bernoulli_log_prob, categorical_kl, TwoHot, BINS};
 use crate::encoder::{image_channels, Encoder};
 use crate::heads::Head;
 use crate::layers::OutInit;
@@ -53,6 +53,11 @@ pub fn kl_loss(post: &Tensor, prior: &Tensor, free: f64, dyn_scale: f64, rep_sca
     let rep_kl = categorical_kl(post, &prior.detach());
     let loss = dyn_kl.clamp_min(free) * dyn_scale + rep_kl.clamp_min(free) * rep_scale;
     (loss, dyn_kl, rep_kl)
+}
+
+/// Σ over H, W of (pred − target)² per sample and channel: [N, C, H, W] → [N, C].
+fn channel_sq_err(pred: &Tensor, target: &Tensor) -> Tensor {
+    (pred - target).square().sum_dim_intlist(&[-1i64, -2][..], false, Kind::Float)
 }
 
 impl WorldModel {
@@ -114,8 +119,8 @@ impl WorldModel {
             map = Tensor::cat(&[&map, &batch.long_map], 0);
             obs_reward = Tensor::cat(&[&obs_reward, &batch.long_reward], 0);
         }
-        let img = image_channels(&obs, &map);
-        let embed_all = self.encoder.forward(&img, &obs_reward);
+        let centered = image_channels(&obs, &map) - 0.5;
+        let embed_all = self.encoder.forward_centered(&centered, &obs_reward);
         let embed = embed_all.narrow(0, 0, bt).reshape([b, t, -1]);
 
         let (post_bt, prior_bt) = self.rssm.observe(&embed, &action_vector(&batch.action), &batch.is_first);
@@ -166,9 +171,11 @@ impl WorldModel {
         }
 
         // Heads and decoder over short and long samples at once.
-        let recon = self.decoder.forward(&feat);
-        let image_lp = mse_log_prob(&recon.narrow(1, 0, 3), &img.narrow(1, 0, 3), 3);
-        let map_lp = mse_log_prob(&recon.select(1, 3), &img.select(1, 3), 2);
+        // Both sides shifted by −0.5, so the error is the same; one pass over all 4 channels, then
+        // per-channel sums split into the frame's (3) and the map's (1).
+        let sq = channel_sq_err(&self.decoder.forward_centered(&feat), &centered);
+        let image_lp = -sq.narrow(1, 0, 3).sum_dim_intlist(-1, false, Kind::Float);
+        let map_lp = -sq.select(1, 3);
         let reward_lp = self.twohot.log_prob(&self.reward.forward(&feat), &reward_t);
         let intr_lp = self.twohot.log_prob(&self.intrinsic.forward(&feat), &intr_t);
         let end_lp = bernoulli_log_prob(&self.end.forward_flag(&feat), &end_t);

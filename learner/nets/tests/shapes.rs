@@ -148,9 +148,15 @@ fn action_vector_and_policy_weights_round_trip() {
 }
 
 #[test]
-fn parallel_pathway_is_an_explicit_error() {
+fn parallel_pathway_builds_and_unknown_pathways_are_refused() {
     let _rng = init_locked();
     let cfg = config("tiny", &["behaviour.pathway=\"parallel\""]);
-    let err = Agent::new(&cfg, Device::Cpu).err().expect("parallel is refused");
-    assert!(err.to_string().contains("parallel"));
+    let agent = Agent::new(&cfg, Device::Cpu).expect("parallel is a pathway");
+    assert!(agent.beh.parallel);
+    assert!(!Agent::new(&config("tiny", &[]), Device::Cpu).unwrap().beh.parallel, "series is the default");
+    // A config that bypassed validation is still refused with the allowed names.
+    let mut bad = config("tiny", &[]);
+    bad.behaviour.pathway = "zigzag".into();
+    let err = Agent::new(&bad, Device::Cpu).err().expect("unknown pathway is refused");
+    assert!(err.to_string().contains("zigzag") && err.to_string().contains("parallel"), "{err}");
 }
