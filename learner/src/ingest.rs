@@ -18,6 +18,11 @@ pub struct Ingest {
 }
 
 impl Ingest {
+    /// Short-term tuples received so far, from every actor.
+    pub fn short_tuples(&self) -> u64 {
+        self.stats.from.values().map(|f| f.short).sum()
+    }
+
     pub fn handle(&mut self, h: &TupleHeader, msg: Result<Received<'_>, DecodeError>, replay: &mut Replay) {
         if self.key_of != Some((h.actor, h.incarnation)) {
             use std::fmt::Write;

@@ -9,7 +9,7 @@ use crate::train::{admitted_env_steps, Shared, Trainer};
 use crate::writer::EpisodeWriter;
 use anyhow::{Context, Result};
 use common::episode_file::{list_episodes, read_episode};
-use common::service::{idle, Services};
+use common::service::{idle, Services, TupleReceiver};
 use common::shutdown::Shutdown;
 use common::stats::write_json;
 use std::path::Path;
@@ -87,10 +87,7 @@ pub fn serve(cli: Cli) -> Result<()> {
         let env_steps = shared.counters.env_steps.load(Ordering::Relaxed);
         let n = if env_steps < admitted {
             let mut replay = shared.replay.lock().expect("replay lock");
-            let before = ingest.stats.from.values().map(|f| f.short).sum::<u64>();
-            let n = rx.drain(DRAIN_BATCH, |h, m| ingest.handle(h, m, &mut replay))?;
-            let after = ingest.stats.from.values().map(|f| f.short).sum::<u64>();
-            shared.counters.env_steps.fetch_add(after - before, Ordering::Relaxed);
+            let n = drain_counted(&mut rx, &mut ingest, &mut replay, &shared)?;
             if let Some(w) = &writer {
                 let steps = shared.counters.env_steps.load(Ordering::Relaxed);
                 for id in replay.take_finished() {
@@ -137,8 +134,9 @@ pub fn serve(cli: Cli) -> Result<()> {
     }
     let trained = trainer.join().map_err(|_| anyhow::anyhow!("the trainer thread panicked"))?;
     // Flush: what is queued, then every episode still in progress, so nothing received is lost.
+    // The tuples the rate limiter left queued count as env steps too.
     let mut replay = shared.replay.lock().expect("replay lock");
-    while rx.drain(DRAIN_BATCH, |h, m| ingest.handle(h, m, &mut replay))? > 0 {}
+    while drain_counted(&mut rx, &mut ingest, &mut replay, &shared)? > 0 {}
     if let Some(w) = writer {
         let steps = shared.counters.env_steps.load(Ordering::Relaxed);
         for id in replay.take_finished().into_iter().chain(replay.in_progress().collect::<Vec<_>>()) {
@@ -153,6 +151,14 @@ pub fn serve(cli: Cli) -> Result<()> {
     write_json(&stats_file, &ingest.stats)?;
     tracing::info!(per_actor = ingest.per_actor_summary(), replay_steps = replay.num_steps(), "learner stopped");
     trained.context("training failed")
+}
+
+/// One drain of the tuple queue into the replay; every short tuple received is an env step.
+fn drain_counted(rx: &mut TupleReceiver, ingest: &mut Ingest, replay: &mut Replay, shared: &Shared) -> Result<usize> {
+    let before = ingest.short_tuples();
+    let n = rx.drain(DRAIN_BATCH, |h, m| ingest.handle(h, m, replay))?;
+    shared.counters.env_steps.fetch_add(ingest.short_tuples() - before, Ordering::Relaxed);
+    Ok(n)
 }
 
 fn fill_stats(ingest: &mut Ingest, replay: &Replay, shared: &Shared, dt: Duration, last_total: &mut u64) {
