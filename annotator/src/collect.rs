@@ -107,10 +107,7 @@ fn face_target(env: &world::Env, rng: &mut impl Rng, fov_deg: f32, width: usize,
     let Some(p) = points.iter().min_by(|a, b| d2(a).total_cmp(&d2(b))) else {
         return (ag.yaw, ag.pitch);
     };
-    let (dx, dy, dz) = (p[0] - eye[0], p[1] - eye[1], p[2] - eye[2]);
-    // The world's convention: yaw faces (−sin yaw, 0, cos yaw); positive pitch looks down.
-    let yaw = (-dx).atan2(dz).to_degrees();
-    let pitch = (-dy).atan2((dx * dx + dz * dz).sqrt()).to_degrees();
+    let (yaw, pitch) = world::scripted::look_angles(eye, *p);
     let half_v = 0.8 * 0.5 * fov_deg;
     let aspect = width as f32 / height.max(1) as f32;
     let half_h = 0.8 * ((0.5 * fov_deg).to_radians().tan() * aspect).atan().to_degrees();

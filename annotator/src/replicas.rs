@@ -5,6 +5,7 @@
 //! parts of the batch, each on one libtorch thread, scale instead. A part is the whole pipeline
 //! (resize in, forward, resize out), since the resizes cost as much as the forward pass.
 
+use crate::serve::MapRequest;
 use crate::unet::Model;
 use std::cell::Cell;
 use std::sync::mpsc;
@@ -14,17 +15,25 @@ use world::TaskKind;
 /// The smallest part of a batch worth a thread of its own.
 pub const MIN_PART: usize = 8;
 
-/// One frame to map, owned so that it can go to another thread.
-#[derive(Clone, Debug)]
-pub struct Frame {
-    pub task: TaskKind,
-    pub width: usize,
-    pub height: usize,
-    pub rgb: Vec<u8>,
+/// A frame owned, so that it can go to another thread; only the parts that do are copied.
+struct Frame {
+    task: TaskKind,
+    width: usize,
+    height: usize,
+    rgb: Vec<u8>,
 }
 
-/// Maps in [0, 1] at each frame's size, in order, from one model.
-pub type Pipeline = fn(&Model, &[Frame]) -> Vec<Vec<f32>>;
+impl Frame {
+    fn of(r: &MapRequest) -> Self {
+        Self { task: r.task, width: r.width, height: r.height, rgb: r.rgb[..r.width * r.height * 3].to_vec() }
+    }
+    fn request(&self) -> MapRequest<'_> {
+        MapRequest { task: self.task, width: self.width, height: self.height, rgb: &self.rgb }
+    }
+}
+
+/// Maps in [0, 1] at each request's size, in order, from one model.
+pub type Pipeline = fn(&Model, &[MapRequest]) -> Vec<Vec<f32>>;
 
 type Job = (u64, Vec<Frame>);
 
@@ -60,7 +69,8 @@ impl Replicas {
                         // process default, not at the caller's one.
                         tch::set_num_threads(1);
                         for (call, frames) in job_rx {
-                            if done_tx.send((call, pipeline(&copy, &frames))).is_err() {
+                            let reqs: Vec<MapRequest> = frames.iter().map(Frame::request).collect();
+                            if done_tx.send((call, pipeline(&copy, &reqs))).is_err() {
                                 break;
                             }
                         }
@@ -72,47 +82,36 @@ impl Replicas {
         Self { replicas, pipeline, call: Cell::new(0) }
     }
 
-    /// The pipeline over `frames`, split into parts of at least [`MIN_PART`] frames across the
+    /// The pipeline over `reqs`, split into parts of at least [`MIN_PART`] frames across the
     /// caller and the replicas; the same maps as one part, in the same order.
-    pub fn maps(&self, main: &Model, frames: Vec<Frame>) -> Vec<Vec<f32>> {
-        let n = frames.len();
+    pub fn maps(&self, main: &Model, reqs: &[MapRequest]) -> Vec<Vec<f32>> {
+        let n = reqs.len();
         let parts = (n / MIN_PART).clamp(1, self.replicas.len() + 1);
         if parts == 1 {
-            return (self.pipeline)(main, &frames);
+            return (self.pipeline)(main, reqs);
         }
         let call = self.call.get() + 1;
         self.call.set(call);
-        let len = n.div_ceil(parts);
-        let mut chunks: Vec<Vec<Frame>> = Vec::with_capacity(parts);
-        let mut rest = frames;
-        while rest.len() > len {
-            let tail = rest.split_off(len);
-            chunks.push(rest);
-            rest = tail;
-        }
-        chunks.push(rest);
-        let mut chunks = chunks.into_iter();
+        let mut chunks = reqs.chunks(n.div_ceil(parts));
         let first = chunks.next().expect("at least one part");
         // A replica whose thread has died (a panic in its pipeline) refuses the job, and the
         // caller's model does that part: one failure costs that batch's answers (the server
         // catches the panic and answers FAILED), not the later ones.
-        let sent: Vec<Result<&Replica, Vec<Frame>>> = chunks
+        let sent: Vec<(&[MapRequest], Option<&Replica>)> = chunks
             .zip(&self.replicas)
-            .map(|(c, r)| match &r.job {
-                Some(tx) => tx.send((call, c)).map(|_| r).map_err(|e| e.0 .1),
-                None => Err(c),
+            .map(|(c, r)| {
+                let job = (call, c.iter().map(Frame::of).collect());
+                (c, r.job.as_ref().and_then(|tx| tx.send(job).ok()).map(|_| r))
             })
             .collect();
-        let mut out = (self.pipeline)(main, &first);
-        for s in sent {
-            let part = match &s {
-                Ok(r) => r.done.iter().find(|(c, _)| *c == call).map(|(_, m)| m),
-                Err(_) => None,
-            };
-            match (part, s) {
-                (Some(m), _) => out.extend(m),
-                (None, Err(frames)) => out.extend((self.pipeline)(main, &frames)),
-                (None, Ok(_)) => panic!("a U-Net thread stopped with its part of the batch"),
+        let mut out = (self.pipeline)(main, first);
+        for (c, r) in sent {
+            match r {
+                Some(r) => {
+                    let (_, m) = r.done.iter().find(|(k, _)| *k == call).expect("a U-Net thread stopped with its part of the batch");
+                    out.extend(m);
+                }
+                None => out.extend((self.pipeline)(main, c)),
             }
         }
         out

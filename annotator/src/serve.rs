@@ -5,7 +5,7 @@
 //! world's semantic map, which the agent must never see.
 
 use crate::dataset::Layout;
-use crate::replicas::{Frame, Replicas};
+use crate::replicas::Replicas;
 use crate::text::tokenize;
 use crate::train::{self, Checkpoint};
 use crate::unet::{self, Model};
@@ -62,18 +62,17 @@ impl MapEngine {
     /// Maps in [0, 1] at each request's size: one batched pipeline, split across the workers
     /// when the batch is large.
     pub fn maps(&self, reqs: &[MapRequest]) -> Vec<Vec<f32>> {
-        let frames = reqs.iter().map(|r| Frame { task: r.task, width: r.width, height: r.height, rgb: r.rgb[..r.width * r.height * 3].to_vec() }).collect();
-        self.replicas.maps(&self.model, frames)
+        self.replicas.maps(&self.model, reqs)
     }
 }
 
 /// Resize in, one forward pass, resize out, for a batch of frames.
-fn pipeline(model: &Model, frames: &[Frame]) -> Vec<Vec<f32>> {
+fn pipeline(model: &Model, frames: &[MapRequest]) -> Vec<Vec<f32>> {
     if frames.is_empty() {
         return Vec::new();
     }
     let cfg = &model.net.cfg;
-    let sized: Vec<(&[u8], usize, usize)> = frames.iter().map(|f| (&f.rgb[..], f.width, f.height)).collect();
+    let sized: Vec<(&[u8], usize, usize)> = frames.iter().map(|f| (&f.rgb[..f.width * f.height * 3], f.width, f.height)).collect();
     let images = unet::resize_frames(&sized, cfg.input);
     let ids: Vec<Tensor> = frames.iter().map(|f| Tensor::from_slice(&tokenize(f.task.instruction(), cfg.max_tokens as usize)).view([1, -1])).collect();
     let pred = model.predict(&images, &Tensor::cat(&ids, 0));

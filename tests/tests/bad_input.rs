@@ -14,6 +14,16 @@ fn fails_with(run: &Run, name: &str, args: &[&str], needles: &[&str]) {
     }
 }
 
+/// `bin command --run-dir <a dir that does not exist>` fails with an error line naming the dir
+/// and `what` it lacks.
+fn refuses_missing_run_dir(run: &Run, bin: &str, command: &str, what: &str) {
+    let missing = run.path().join("no-such-run");
+    let out = Command::new(tests::bin(bin)).args([command, "--run-dir"]).arg(&missing).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && !err.contains("panicked"), "{err}");
+    assert!(err.lines().any(|l| l.starts_with("error") && l.contains("no-such-run") && l.contains(what)), "{err}");
+}
+
 fn config_file(run: &Run, text: &str) -> String {
     let p = run.path().join("bad.toml");
     std::fs::write(&p, text).unwrap();
@@ -68,21 +78,12 @@ fn actor_modes_name_what_is_missing() {
     let run = Run::new("badactor", 1);
     fails_with(&run, "actor", &[], &["--id"]);
     fails_with(&run, "actor", &["--id", "0", "--set", "actor.zoom_rule=\"sometimes\""], &["actor.zoom_rule", "sometimes"]);
-    let missing = run.path().join("no-such-run");
-    let out = Command::new(tests::bin("actor")).args(["eval", "--run-dir"]).arg(&missing).output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && !err.contains("panicked"), "{err}");
-    assert!(err.lines().any(|l| l.starts_with("error") && l.contains("no-such-run") && l.contains("config")), "{err}");
+    refuses_missing_run_dir(&run, "actor", "eval", "config");
 }
 
 #[test]
 fn learner_plots_names_a_dir_without_metrics() {
-    let run = Run::new("badplots", 1);
-    let missing = run.path().join("no-such-run");
-    let out = Command::new(tests::bin("learner")).args(["plots", "--run-dir"]).arg(&missing).output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && !err.contains("panicked"), "{err}");
-    assert!(err.lines().any(|l| l.starts_with("error") && l.contains("no-such-run") && l.contains("metrics")), "{err}");
+    refuses_missing_run_dir(&Run::new("badplots", 1), "learner", "plots", "metrics");
 }
 
 #[test]

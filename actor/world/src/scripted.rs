@@ -59,7 +59,7 @@ fn wrap180(a: f32) -> f32 {
 }
 
 /// Yaw and pitch (degrees) that look from `eye` at `p`.
-fn look_angles(eye: [f32; 3], p: [f32; 3]) -> (f32, f32) {
+pub fn look_angles(eye: [f32; 3], p: [f32; 3]) -> (f32, f32) {
     let (dx, dy, dz) = (p[0] - eye[0], p[1] - eye[1], p[2] - eye[2]);
     let yaw = (-dx).atan2(dz).to_degrees();
     let pitch = (-dy).atan2((dx * dx + dz * dz).sqrt()).to_degrees();
