@@ -5,7 +5,8 @@
 //!   cargo bench -p learner --bench transport [-- --tuples 20000]
 //!
 //! The bench re-executes itself as the sender processes (LSI_BENCH_ROLE=sender), so every figure
-//! crosses a real process boundary.
+//! crosses a real process boundary. `LSI_BENCH_TRANSPORTS=iceoryx2,ring,uds` adds a design study:
+//! senders write into a ring in shared memory the receiver keeps (module `ring`).
 
 use common::config::TransportConfig;
 use common::service::Services;
@@ -30,7 +31,8 @@ fn main() {
     println!("|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     let senders: Vec<usize> = std::env::var("LSI_BENCH_SENDERS").ok().map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect()).unwrap_or(vec![1, 2, 4]);
-    // LSI_BENCH_TRANSPORTS=iceoryx2 runs one side only, e.g. to profile it.
+    // LSI_BENCH_TRANSPORTS=iceoryx2 runs one side only, e.g. to profile it; `ring` adds the
+    // design study of a replay in shared memory (module `ring`).
     let transports: Vec<String> = std::env::var("LSI_BENCH_TRANSPORTS").map(|v| v.split(',').map(str::to_owned).collect()).unwrap_or(vec!["iceoryx2".into(), "uds".into()]);
     for &n in &senders {
         for t in transports.iter().map(String::as_str) {
@@ -47,12 +49,15 @@ fn main() {
     }
     for &n in &senders {
         let row = |name: &str| rows.iter().find(|(t, m, _)| *t == name && *m == n).map(|r| &r.2);
-        let (Some(ice), Some(uds)) = (row("iceoryx2"), row("uds")) else { continue };
-        println!(
-            "{n} sender(s): iceoryx2/uds rate {:.2}×, learner CPU per tuple {:.2}×",
-            ice.rate / uds.rate,
-            (ice.cpu / ice.count as f64) / (uds.cpu / uds.count as f64)
-        );
+        let Some(uds) = row("uds") else { continue };
+        for name in ["iceoryx2", "ring"] {
+            let Some(r) = row(name) else { continue };
+            println!(
+                "{n} sender(s): {name}/uds rate {:.2}×, learner CPU per tuple {:.2}×",
+                r.rate / uds.rate,
+                (r.cpu / r.count as f64) / (uds.cpu / uds.count as f64)
+            );
+        }
     }
 }
 
@@ -142,6 +147,43 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
                 // The learner's own idle strategy, so CPU time is what the learner really spends.
                 common::service::idle(&mut spins, k);
             }
+        }
+        "ring" => {
+            let services = Services::new("bench-learner", &prefix, n, &transport_cfg()).unwrap();
+            let mut rx = services.tuple_receiver().unwrap();
+            let mut spins = 0;
+            children = spawn_senders(transport, n, per, &prefix);
+            // One ring per sender, mapped on its first note.
+            let mut rings: Vec<Option<ring::Ring>> = (0..n).map(|_| None).collect();
+            let mut fifo: Vec<std::collections::VecDeque<u64>> = vec![Default::default(); n];
+            let mut index: Vec<u64> = Vec::with_capacity(expected);
+            let verify = transport_cfg().verify_checksums;
+            while got < expected {
+                let k = rx
+                    .drain(1024, |h, m| {
+                        let Ok(Received::Patch(p)) = m else { panic!("bad message from {}", h.actor) };
+                        let a = h.actor as usize;
+                        let ring = rings[a].get_or_insert_with(|| ring::Ring::open(&prefix, h.actor));
+                        let pos = p.key.episode;
+                        if verify {
+                            assert_eq!(checksum(ring.slot(pos)), p.key.step, "slot checksum");
+                        }
+                        index.push(pos);
+                        fifo[a].push_back(pos);
+                        while fifo[a].len() > ring::SLOTS - 64 {
+                            let old = fifo[a].pop_front().unwrap();
+                            ring.release(old + 1);
+                        }
+                    })
+                    .unwrap();
+                got += k;
+                if got >= warmup && first.is_none() {
+                    first = Some((Instant::now(), cpu_seconds()));
+                    timed_from = got;
+                }
+                common::service::idle(&mut spins, k);
+            }
+            std::hint::black_box(&index);
         }
         _ => {
             let path = std::env::temp_dir().join(format!("{prefix}.sock"));
@@ -241,6 +283,26 @@ fn sender(args: &[String]) {
         t.flags = if step == 0 { flags::IS_FIRST } else { 0 } | if step == EPISODE_LEN - 1 { flags::IS_LAST } else { 0 };
         t.obs[0] = i as u8;
     };
+    if s("--transport") == "ring" {
+        let services = Services::new(&format!("bench-actor-{id}"), &s("--prefix"), n, &transport_cfg()).unwrap();
+        let mut tx = services.tuple_sender(id, 1, Shutdown::manual()).unwrap();
+        let mut ring = ring::Ring::create(&s("--prefix"), id);
+        for i in 0..count {
+            next(&mut t, i);
+            let pos = i as u64;
+            while pos >= ring.released() + ring::SLOTS as u64 {
+                std::thread::yield_now();
+            }
+            // Plain stores: the receiver reads the slot at once, from this core's cache (streaming
+            // stores sent it to memory and made that read slower).
+            let slot = ring.slot_mut(pos);
+            slot.copy_from_slice(bytemuck::bytes_of(&t));
+            let crc = checksum(slot);
+            tx.send(&common::tuple::LabelPatch { key: StepKey { episode: pos, actor: id, step: crc }, ..Default::default() }).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        return;
+    }
     if s("--transport") == "iceoryx2" {
         let services = Services::new(&format!("bench-actor-{id}"), &s("--prefix"), n, &transport_cfg()).unwrap();
         let mut tx = services.tuple_sender(id, 1, Shutdown::manual()).unwrap();
@@ -267,4 +329,87 @@ fn sender(args: &[String]) {
         }
     }
     std::thread::sleep(Duration::from_millis(50));
+}
+
+/// The design study behind `LSI_BENCH_TRANSPORTS=ring` (not the system's path): each sender
+/// writes whole tuples into a ring of slots in a file of its own under /dev/shm and sends only a
+/// 32-byte note (position and CRC, carried in a `LabelPatch` body so the study adds no wire type)
+/// through the same iceoryx2 service; the receiver checks the CRC in place and keeps the slot
+/// instead of copying it. It measures what a replay living in shared memory, written by the
+/// actors, would save the learner (docs/transport.md).
+mod ring {
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    /// Per sender; the receiver keeps all but the last 64 referenced, as a full replay would.
+    pub const SLOTS: usize = 4096;
+    /// The first page holds the one shared counter: positions below `released + SLOTS` are free.
+    const HEADER: usize = 4096;
+    const BODY: usize = std::mem::size_of::<common::tuple::ShortTuple>();
+    /// Slots start on cache lines, as the replay's do.
+    const STRIDE: usize = BODY.div_ceil(64) * 64;
+    const LEN: usize = HEADER + SLOTS * STRIDE;
+
+    pub struct Ring {
+        base: *mut u8,
+    }
+
+    fn path(prefix: &str, id: u32) -> String {
+        format!("/dev/shm/{prefix}-ring-{id}")
+    }
+
+    fn map(path: &str, create: bool) -> *mut u8 {
+        let c = std::ffi::CString::new(path).expect("no NUL in the path");
+        let flags = if create { libc::O_RDWR | libc::O_CREAT | libc::O_TRUNC } else { libc::O_RDWR };
+        // SAFETY: plain libc calls on a path we own; the mapping is never unmapped (the process
+        // ends with the bench) and every access stays inside LEN.
+        unsafe {
+            let fd = libc::open(c.as_ptr(), flags, 0o600);
+            assert!(fd >= 0, "cannot open {path}");
+            if create {
+                assert_eq!(libc::ftruncate(fd, LEN as libc::off_t), 0, "cannot size {path}");
+            }
+            let p = libc::mmap(std::ptr::null_mut(), LEN, libc::PROT_READ | libc::PROT_WRITE, libc::MAP_SHARED, fd, 0);
+            assert!(p != libc::MAP_FAILED, "cannot map {path}");
+            libc::close(fd);
+            p as *mut u8
+        }
+    }
+
+    impl Ring {
+        pub fn create(prefix: &str, id: u32) -> Self {
+            Self { base: map(&path(prefix, id), true) }
+        }
+
+        /// The receiver's end; the file goes once both ends have it mapped.
+        pub fn open(prefix: &str, id: u32) -> Self {
+            let r = Self { base: map(&path(prefix, id), false) };
+            let _ = std::fs::remove_file(path(prefix, id));
+            r
+        }
+
+        fn counter(&self) -> &AtomicU64 {
+            // SAFETY: the header page is 4096-aligned, zero-initialised by ftruncate, and only
+            // ever accessed through this atomic.
+            unsafe { &*(self.base as *const AtomicU64) }
+        }
+
+        pub fn released(&self) -> u64 {
+            self.counter().load(Ordering::Acquire)
+        }
+
+        pub fn release(&self, below: u64) {
+            self.counter().store(below, Ordering::Release)
+        }
+
+        pub fn slot(&self, pos: u64) -> &[u8] {
+            // SAFETY: inside the mapping; the sender does not write this slot again until the
+            // receiver releases it.
+            unsafe { std::slice::from_raw_parts(self.base.add(HEADER + (pos as usize % SLOTS) * STRIDE), BODY) }
+        }
+
+        pub fn slot_mut(&mut self, pos: u64) -> &mut [u8] {
+            // SAFETY: inside the mapping; the caller waited until the receiver released it.
+            unsafe { std::slice::from_raw_parts_mut(self.base.add(HEADER + (pos as usize % SLOTS) * STRIDE), BODY) }
+        }
+    }
 }
