@@ -94,13 +94,15 @@ pub fn onehot_sample_st(log_probs: &Tensor) -> Tensor {
     &sample + &probs - probs.detach()
 }
 
-/// One index per row of `probs` [N, C] drawn from it: i64 [N, 1]. The same draw as libtorch's
-/// `multinomial(1, true)` (its one-sample path is argmax(p / q), q ~ Exp(1), from the same
-/// generator), without its validity checks, which cost three reductions and three host reads
-/// per call (device syncs on CUDA), several per imagined step.
+/// One index per row of `probs` [N, C] drawn from it: i64 [N, 1]. libtorch's own one-sample
+/// `multinomial` path, argmax(p / q) with q ~ Exp(1), without its validity checks, which cost
+/// three reductions and three host reads per call (device syncs on CUDA), several per imagined
+/// step. q is −log u, u ~ U[0, 1) (the same law as `exponential_`): on the CPU `exponential_`
+/// calls a scalar `log1p` per element, 6–7× slower than a uniform draw and the vectorised `log`
+/// over the ≈ 1 M latent and action entries an update samples (≈ 2.5 % of the update). u = 0
+/// gives q = ∞, a class that cannot win.
 pub fn sample_index(probs: &Tensor) -> Tensor {
-    let mut q = probs.empty_like();
-    let _ = q.exponential_(1.0);
+    let q = probs.rand_like().log_().neg_();
     (probs / q).argmax(-1, true)
 }
 

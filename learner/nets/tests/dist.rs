@@ -89,3 +89,25 @@ fn kl_free_nats_clip_is_flat_below_threshold() {
     assert!(scalar(&post2.grad().abs().sum(Kind::Float)) > 0.0);
     assert!(scalar(&prior2.grad().abs().sum(Kind::Float)) > 0.0);
 }
+
+#[test]
+fn sample_index_draws_each_class_at_its_probability() {
+    init();
+    // 200,000 draws from one row each of two distributions; the counts must match p within a
+    // few standard deviations (a sampler that favoured small or large p would be far off).
+    let rows: i64 = 100_000;
+    let p = Tensor::from_slice(&[0.5f32, 0.3, 0.15, 0.05, 0.0]);
+    let q = Tensor::from_slice(&[0.0f32, 0.0, 0.0, 0.0, 1.0]);
+    let probs = Tensor::cat(&[p.unsqueeze(0).expand([rows, 5], false), q.unsqueeze(0).expand([rows, 5], false)], 0).contiguous();
+    let idx = nets::dist::sample_index(&probs);
+    assert_eq!(idx.size(), vec![2 * rows, 1]);
+    let first = idx.narrow(0, 0, rows).view([-1]);
+    let counts: Vec<i64> = Vec::try_from(first.bincount::<Tensor>(None, 5)).unwrap();
+    for (c, pc) in counts.iter().zip([0.5f64, 0.3, 0.15, 0.05, 0.0]) {
+        let expected = pc * rows as f64;
+        let sd = (rows as f64 * pc * (1.0 - pc)).sqrt().max(1.0);
+        assert!((*c as f64 - expected).abs() < 5.0 * sd, "class with p = {pc}: {c} draws, expected {expected:.0} ± {sd:.0}");
+    }
+    let second: Vec<i64> = Vec::try_from(idx.narrow(0, rows, rows).view([-1])).unwrap();
+    assert!(second.iter().all(|&i| i == 4), "a one-point distribution must always give its class");
+}
