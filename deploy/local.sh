@@ -66,12 +66,18 @@ for e in "${ABLATE[@]}" "${EXTRA[@]}"; do ARGS+=("$e"); done
 # Validate the config once, up front, so a typo is one clear line instead of N crashed actors.
 "$BIN/learner" "${ARGS[@]}" check-config >/dev/null
 
-# The annotator's data and U-Net live in a cache shared by runs of the same task and preset.
+# The annotator's data and U-Net live in a cache shared by runs with the same settings: its name
+# holds a hash of everything that shapes the frames, labels and U-Net (Config::annotator_fingerprint),
+# so `--set annotator.epochs=5` or a changed default trains a new U-Net instead of reusing one made
+# otherwise.
 if [ "$ANNOTATOR" = 1 ]; then
-  CACHE="${LSI_ANNOTATOR_CACHE:-$ROOT/runs/.annotator}/$PRESET-$TASK"
+  CACHE="${LSI_ANNOTATOR_CACHE:-$ROOT/runs/.annotator}/$PRESET-$TASK-$("$BIN/learner" "${ARGS[@]}" annotator-fingerprint)"
   mkdir -p "$CACHE"
   if [ -e "$RUN_DIR/annotator" ] && [ ! -L "$RUN_DIR/annotator" ]; then
     echo "local: $RUN_DIR/annotator is the run's own annotator data; using it" >&2
+  elif [ "$RESUME" = 1 ] && [ -f "$RUN_DIR/annotator/.ready" ]; then
+    # A resumed run keeps the U-Net it was trained with, whatever the defaults are now.
+    echo "local: --resume: keeping the run's annotator $(readlink "$RUN_DIR/annotator")" >&2
   else
     ln -sfn "$(cd "$CACHE" && pwd)" "$RUN_DIR/annotator"
   fi

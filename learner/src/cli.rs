@@ -28,6 +28,9 @@ pub struct Cli {
 pub enum Cmd {
     /// Load and validate the config (all layers), print it as TOML, and exit.
     CheckConfig,
+    /// Print the hash of the settings that shape the annotator's U-Net (`deploy/local.sh` names
+    /// its U-Net cache by it), and exit.
+    AnnotatorFingerprint,
     /// Print one status line of a run (from its stats files).
     Status {
         #[arg(long)]

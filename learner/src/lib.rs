@@ -24,6 +24,7 @@ pub fn main() -> std::process::ExitCode {
         None => run::serve(cli),
         Some(Cmd::Digest { dir }) => run::digest(&dir),
         Some(Cmd::CheckConfig) => cli.config.load().map(|c| print!("{}", c.to_toml())).map_err(Into::into),
+        Some(Cmd::AnnotatorFingerprint) => cli.config.load().map(|c| println!("{}", c.annotator_fingerprint())).map_err(Into::into),
         Some(Cmd::Status { run_dir }) => status::print(&run_dir),
         Some(Cmd::Plots { run_dir }) => plots::redraw(&run_dir),
         Some(Cmd::Strip { out }) => cli.config.load().map_err(Into::into).and_then(|c| {

@@ -370,6 +370,25 @@ impl Config {
         toml::to_string_pretty(self).expect("config serialises")
     }
 
+    /// A hash of every setting that shapes the annotator's collected frames, labels and U-Net
+    /// (the world and annotator sections, less how the U-Net is served and on how many threads):
+    /// `deploy/local.sh` names its cache of them by it, so a changed setting or default trains a
+    /// new U-Net instead of reusing one made otherwise.
+    pub fn annotator_fingerprint(&self) -> String {
+        let defaults = AnnotatorConfig::default();
+        let a = AnnotatorConfig {
+            torch_threads: defaults.torch_threads,
+            strip_frames: defaults.strip_frames,
+            serve_max_batch: defaults.serve_max_batch,
+            serve_max_wait_us: defaults.serve_max_wait_us,
+            serve_workers: defaults.serve_workers,
+            serve_reload_s: defaults.serve_reload_s,
+            ..self.annotator.clone()
+        };
+        let text = format!("{}{}", toml::to_string(&self.world).expect("world serialises"), toml::to_string(&a).expect("annotator serialises"));
+        format!("{:08x}{:04x}", crc32fast::hash(text.as_bytes()), text.len() & 0xffff)
+    }
+
     /// The iceoryx2 service-name prefix of this run.
     pub fn service_prefix(&self) -> String {
         if !self.transport.prefix.is_empty() {

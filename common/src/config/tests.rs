@@ -59,3 +59,19 @@ fn round_trips_through_toml() {
     let back: Config = toml::from_str(&c.to_toml()).unwrap();
     assert_eq!(c, back);
 }
+
+#[test]
+fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
+    let fp = |sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Config::load(Some("cpu"), None, &sets).unwrap().annotator_fingerprint()
+    };
+    let base = fp(&[]);
+    assert_eq!(base, fp(&[]), "the same settings give the same hash");
+    for changed in ["annotator.epochs=5", "annotator.grid=7", "world.task=\"wool\"", "world.size_x=128", "annotator.unet_embed=16"] {
+        assert_ne!(base, fp(&[changed]), "{changed} must change the hash");
+    }
+    for same in ["annotator.serve_workers=1", "annotator.torch_threads=2", "annotator.strip_frames=2", "actor.count=4", "model.deter=128"] {
+        assert_eq!(base, fp(&[same]), "{same} must not change the hash");
+    }
+}
