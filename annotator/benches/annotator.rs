@@ -7,10 +7,11 @@
 use annotator::annotate::Annotator;
 use annotator::collect::collect_part;
 use annotator::dataset::{Layout, Split};
+use annotator::explore::Geometry;
 use annotator::serve::{serve, MapEngine, MapRequest};
 use annotator::train::{self, Checkpoint};
 use annotator::unet::{Model, UNetConfig};
-use common::config::Config;
+use common::config::{AnnotatorConfig, Config};
 use common::service::{AffordanceRequest, Services, MAX_FRAME_BYTES};
 use common::shutdown::Shutdown;
 use std::time::{Duration, Instant};
@@ -31,12 +32,18 @@ fn main() {
 
     // 1. Annotation, semantic scorer, at render resolution.
     let samples = collect_part(&cfg, TaskKind::Log, Split::Train, 0, 40, || {}).unwrap();
-    let mut ann = Annotator::new(&cfg.annotator).unwrap();
-    let t = Instant::now();
-    for s in samples.iter().cycle().take(200) {
-        std::hint::black_box(ann.annotate_sample(TaskKind::Log, s).unwrap());
+    // The defaults (15 % and 7.5 % levels), then the paper's single 9×9 level, in one run.
+    let paper = AnnotatorConfig { fine_window_frac: 0.0, even_positions: false, ..cfg.annotator.clone() };
+    for (name, acfg) in [("default levels", &cfg.annotator), ("paper 9×9", &paper)] {
+        let windows = Geometry::new(cfg.world.render_width, cfg.world.render_height, acfg).windows.len();
+        let mut ann = Annotator::new(acfg).unwrap();
+        let t = Instant::now();
+        for s in samples.iter().cycle().take(200) {
+            std::hint::black_box(ann.annotate_sample(TaskKind::Log, s).unwrap());
+        }
+        let ms = t.elapsed().as_secs_f64() * 1e3 / 200.0;
+        println!("annotate (semantic scorer, {name}: {windows} windows × {} zoom frames): {ms:.2} ms/frame", acfg.zoom_frames);
     }
-    println!("annotate (semantic scorer, 81 windows × 16 zoom frames): {:.2} ms/frame", t.elapsed().as_secs_f64() * 1e3 / 200.0);
 
     // 2. U-Net maps/s from 256×160 frames (resize in, forward, resize out).
     tch::manual_seed(0);

@@ -12,7 +12,8 @@ pub struct FuseParams {
     pub blur_scale: f64,
     pub gain: f64,
     pub center: f64,
-    pub window_frac: f64,
+    /// The smallest window's share of the frame: the blur kernel's size.
+    pub blur_frac: f64,
 }
 
 impl FuseParams {
@@ -23,7 +24,7 @@ impl FuseParams {
             blur_scale: cfg.blur_scale,
             gain: cfg.sigmoid_gain,
             center: cfg.sigmoid_center,
-            window_frac: cfg.window_frac,
+            blur_frac: if cfg.fine_window_frac > 0.0 { cfg.fine_window_frac } else { cfg.window_frac },
         }
     }
 }
@@ -79,10 +80,11 @@ pub fn fuse(scores: &[f32], g: &Geometry, p: &FuseParams) -> Vec<f32> {
     map.into_iter().map(|x| sigmoid(p.gain * (x as f64 - p.center)) as f32).collect()
 }
 
-/// Kernel sides: the window size rounded down to odd (reference: 37×23 for 38×24), scaled.
+/// Kernel sides: the smallest window's size rounded down to odd (reference, one level: 37×23 for
+/// 38×24), scaled. A kernel the size of the 15 % window would blur the fine level's detail away.
 pub fn blur_kernel(w: usize, h: usize, p: &FuseParams) -> (usize, usize) {
     let odd = |full: usize| {
-        let k = ((full as f64 * p.window_frac) as usize) as f64 * p.blur_scale;
+        let k = ((full as f64 * p.blur_frac) as usize) as f64 * p.blur_scale;
         let k = k as usize;
         if k <= 1 {
             1
@@ -206,7 +208,9 @@ mod tests {
         let k = kernel(37);
         assert_eq!(k.len(), 37);
         assert!((k.iter().sum::<f32>() - 1.0).abs() < 1e-5);
-        assert_eq!(blur_kernel(256, 160, &params()), (37, 23));
+        assert_eq!(blur_kernel(256, 160, &params()), (19, 11));
+        let one_level = FuseParams::new(&AnnotatorConfig { fine_window_frac: 0.0, ..AnnotatorConfig::default() });
+        assert_eq!(blur_kernel(256, 160, &one_level), (37, 23));
         let src: Vec<f32> = (0..100).map(|i| (i % 7) as f32).collect();
         let out = gaussian_blur(&src, 10, 10, 5, 3);
         assert!(out.iter().all(|v| (0.0..=6.0).contains(v)));

@@ -70,9 +70,10 @@ fn map_peaks_on_the_target_and_is_flat_without_it() {
     eprintln!("within 3 px: {}", on + near);
     eprintln!("target in view: {with} frames, peak on target {on}; no target: {without}; misses {misses:?}");
     assert!(with >= 15 && without >= 5, "too few frames of each kind: {with} with, {without} without");
-    // Measured with the defaults: 71/105 exactly on a target pixel, 93/105 within 3 px (2.3 % of
-    // the width); 357/458 and 428/458 over ANN_PART=0..3. The 90 % goal for the exact pixel is not
-    // met (docs/annotator.md, "Why the peak misses").
-    assert!(on as f64 >= 0.6 * with as f64, "peak on target in {on}/{with}");
-    assert!((on + near) as f64 >= 0.85 * with as f64, "peak within 3 px of the target in {}/{with}", on + near);
+    // Measured with the defaults (the 15 % level and the 7.5 % fine level, even positions):
+    // 122/128 exactly on a target pixel, 128/128 within 3 px; 469/493 and 493/493 over
+    // ANN_PART=0..3, 416/437 on the held-out parts 4..7. The paper's single 9×9 level
+    // (annotator.fine_window_frac=0, annotator.even_positions=false) gives 93/128 here.
+    assert!(on as f64 >= 0.9 * with as f64, "peak on target in {on}/{with}");
+    assert!((on + near) as f64 >= 0.97 * with as f64, "peak within 3 px of the target in {}/{with}", on + near);
 }

@@ -32,6 +32,16 @@ pub struct AnnotatorConfig {
     pub window_frac: f64,
     /// Box positions per axis (paper: 9).
     pub grid: usize,
+    /// A second, finer level of windows: boxes of this share of the frame (default 7.5 %, half the
+    /// paper's) at `fine_grid`² positions, scored and fused with the 15 % ones. The 15 % grid alone
+    /// averages to cells 6–7 px wide at 128×80 and misses thin trunks (81 % of peaks on a target
+    /// pixel, 95 % with this level; docs/annotator.md). 0 = the paper's single 9×9 level: use it
+    /// with a MineCLIP-cost `torchscript` scorer (81 clips a frame instead of 370).
+    pub fine_window_frac: f64,
+    pub fine_grid: usize,
+    /// Window positions spread evenly, every window the same size (default). false = the
+    /// reference's integer stride with the last row and column stretched to the border.
+    pub even_positions: bool,
     /// Zoom frames per position, full frame → box (paper: 16).
     pub zoom_frames: usize,
     /// Zoom frames i ≥ this write the window's score into their box. Default: the paper, which
@@ -40,8 +50,8 @@ pub struct AnnotatorConfig {
     pub write_from_frame: usize,
     /// Added to the cover count when averaging: 0 = the paper's plain average; reference 0.1.
     pub fuse_guard: f64,
-    /// Gaussian blur kernel = the window size rounded down to odd, times this (reference: 37×23 on
-    /// 256×160, i.e. 1.0); 0 = no blur.
+    /// Gaussian blur kernel = the smallest window's size rounded down to odd, times this (reference,
+    /// one 15 % level: 37×23 on 256×160, i.e. 1.0; with the fine level 19×11); 0 = no blur.
     pub blur_scale: f64,
     /// Normalisation label = sigmoid(gain·(x − center)) (reference: 1.2, 21.8 on MineCLIP logits).
     pub sigmoid_gain: f64,
@@ -112,6 +122,9 @@ impl Default for AnnotatorConfig {
             part_frames: 250,
             window_frac: 0.15,
             grid: 9,
+            fine_window_frac: 0.075,
+            fine_grid: 17,
+            even_positions: true,
             zoom_frames: 16,
             write_from_frame: 15,
             fuse_guard: 0.0,
@@ -165,6 +178,12 @@ impl AnnotatorConfig {
         }
         if !(1..=64).contains(&self.grid) {
             return bad("grid", self.grid.to_string(), "between 1 and 64");
+        }
+        if !(self.fine_window_frac >= 0.0 && self.fine_window_frac < self.window_frac) {
+            return bad("fine_window_frac", self.fine_window_frac.to_string(), "in [0, annotator.window_frac) (0 = one level, the paper's)");
+        }
+        if !(1..=64).contains(&self.fine_grid) {
+            return bad("fine_grid", self.fine_grid.to_string(), "between 1 and 64");
         }
         if !(2..=64).contains(&self.zoom_frames) {
             return bad("zoom_frames", self.zoom_frames.to_string(), "between 2 and 64");
