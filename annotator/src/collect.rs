@@ -60,14 +60,12 @@ pub fn collect_part(cfg: &Config, task: TaskKind, split: Split, part: usize, fra
                     tracing::warn!(seed = world_seed, step, eye = ?ag.eye(), "non-finite agent pose: episode dropped");
                     break;
                 }
-                // A hair off the agent's 10° grid: some exact poses hang world::render::trace
-                // (an axis-aligned ray from a cell boundary; reported to the world's owner).
                 let (yaw, pitch) = if rng.random_bool(a.collect_face_target) {
                     face_target(&env, &mut rng, cfg.world.fov_deg, cfg.world.render_width, cfg.world.render_height)
                 } else {
                     (ag.yaw, ag.pitch)
                 };
-                let f = env.render_at(ag.eye(), yaw + 1e-3, pitch + 1e-3);
+                let f = env.render_at(ag.eye(), yaw, pitch);
                 let meta = FrameMeta {
                     task: task.name().into(),
                     split,
