@@ -11,7 +11,7 @@ use annotator::explore::Geometry;
 use annotator::serve::{serve, MapEngine, MapRequest};
 use annotator::train::{self, Checkpoint};
 use annotator::unet::{Model, UNetConfig};
-use common::config::{AnnotatorConfig, Config};
+use common::config::Config;
 use common::service::{AffordanceRequest, Services, MAX_FRAME_BYTES};
 use common::shutdown::Shutdown;
 use std::time::{Duration, Instant};
@@ -33,7 +33,7 @@ fn main() {
     // 1. Annotation, semantic scorer, at render resolution.
     let samples = collect_part(&cfg, TaskKind::Log, Split::Train, 0, 40, || {}).unwrap();
     // The defaults (15 % and 7.5 % levels), then the paper's single 9×9 level, in one run.
-    let paper = AnnotatorConfig { fine_window_frac: 0.0, even_positions: false, ..cfg.annotator.clone() };
+    let paper = cfg.annotator.paper_geometry();
     for (name, acfg) in [("default levels", &cfg.annotator), ("paper 9×9", &paper)] {
         let windows = Geometry::new(cfg.world.render_width, cfg.world.render_height, acfg).windows.len();
         let mut ann = Annotator::new(acfg).unwrap();

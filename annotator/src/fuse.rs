@@ -209,7 +209,7 @@ mod tests {
         assert_eq!(k.len(), 37);
         assert!((k.iter().sum::<f32>() - 1.0).abs() < 1e-5);
         assert_eq!(blur_kernel(256, 160, &params()), (19, 11));
-        let one_level = FuseParams::new(&AnnotatorConfig { fine_window_frac: 0.0, ..AnnotatorConfig::default() });
+        let one_level = FuseParams::new(&AnnotatorConfig::default().paper_geometry());
         assert_eq!(blur_kernel(256, 160, &one_level), (37, 23));
         let src: Vec<f32> = (0..100).map(|i| (i % 7) as f32).collect();
         let out = gaussian_blur(&src, 10, 10, 5, 3);

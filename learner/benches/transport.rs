@@ -124,19 +124,19 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
     let mut timed_from = 0;
     let mut children;
     match transport {
-        "iceoryx2" => {
+        "iceoryx2" | "ring" => {
             let services = Services::new("bench-learner", &prefix, n, &transport_cfg()).unwrap();
             let mut rx = services.tuple_receiver().unwrap();
             let mut spins = 0;
             children = spawn_senders(transport, n, per, &prefix);
+            // The study's receiver keeps notes of slots instead of copying bodies into the replay.
+            let mut study = (transport == "ring").then(|| ring::Receiver::new(&prefix, n));
             while got < expected {
                 let k = rx
-                    .drain(1024, |h, m| {
-                        if let Ok(Received::Short(t)) = m {
-                            replay.insert_short(t).unwrap();
-                        } else {
-                            panic!("bad message from {}", h.actor);
-                        }
+                    .drain(1024, |h, m| match (&mut study, m) {
+                        (None, Ok(Received::Short(t))) => replay.insert_short(t).unwrap(),
+                        (Some(s), Ok(Received::Patch(p))) => s.keep(h.actor, p),
+                        _ => panic!("bad message from {}", h.actor),
                     })
                     .unwrap();
                 got += k;
@@ -147,43 +147,6 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
                 // The learner's own idle strategy, so CPU time is what the learner really spends.
                 common::service::idle(&mut spins, k);
             }
-        }
-        "ring" => {
-            let services = Services::new("bench-learner", &prefix, n, &transport_cfg()).unwrap();
-            let mut rx = services.tuple_receiver().unwrap();
-            let mut spins = 0;
-            children = spawn_senders(transport, n, per, &prefix);
-            // One ring per sender, mapped on its first note.
-            let mut rings: Vec<Option<ring::Ring>> = (0..n).map(|_| None).collect();
-            let mut fifo: Vec<std::collections::VecDeque<u64>> = vec![Default::default(); n];
-            let mut index: Vec<u64> = Vec::with_capacity(expected);
-            let verify = transport_cfg().verify_checksums;
-            while got < expected {
-                let k = rx
-                    .drain(1024, |h, m| {
-                        let Ok(Received::Patch(p)) = m else { panic!("bad message from {}", h.actor) };
-                        let a = h.actor as usize;
-                        let ring = rings[a].get_or_insert_with(|| ring::Ring::open(&prefix, h.actor));
-                        let pos = p.key.episode;
-                        if verify {
-                            assert_eq!(checksum(ring.slot(pos)), p.key.step, "slot checksum");
-                        }
-                        index.push(pos);
-                        fifo[a].push_back(pos);
-                        while fifo[a].len() > ring::SLOTS - 64 {
-                            let old = fifo[a].pop_front().unwrap();
-                            ring.release(old + 1);
-                        }
-                    })
-                    .unwrap();
-                got += k;
-                if got >= warmup && first.is_none() {
-                    first = Some((Instant::now(), cpu_seconds()));
-                    timed_from = got;
-                }
-                common::service::idle(&mut spins, k);
-            }
-            std::hint::black_box(&index);
         }
         _ => {
             let path = std::env::temp_dir().join(format!("{prefix}.sock"));
@@ -338,6 +301,8 @@ fn sender(args: &[String]) {
 /// instead of copying it. It measures what a replay living in shared memory, written by the
 /// actors, would save the learner (docs/transport.md).
 mod ring {
+    use common::tuple::{checksum, LabelPatch};
+    use std::collections::VecDeque;
     use std::sync::atomic::{AtomicU64, Ordering};
 
     /// Per sender; the receiver keeps all but the last 64 referenced, as a full replay would.
@@ -351,6 +316,41 @@ mod ring {
 
     pub struct Ring {
         base: *mut u8,
+    }
+
+    /// The receiving end: every sender's ring, mapped on its first note, and the positions it
+    /// holds, oldest first; all but the newest `SLOTS - 64` are released, as a full replay evicts.
+    pub struct Receiver {
+        prefix: String,
+        rings: Vec<Option<Ring>>,
+        held: Vec<VecDeque<u64>>,
+        verify: bool,
+    }
+
+    impl Receiver {
+        pub fn new(prefix: &str, senders: usize) -> Self {
+            Self {
+                prefix: prefix.to_owned(),
+                rings: (0..senders).map(|_| None).collect(),
+                held: vec![VecDeque::new(); senders],
+                verify: super::transport_cfg().verify_checksums,
+            }
+        }
+
+        /// A note of slot `key.episode` whose body has CRC `key.step`: check it in place, keep it.
+        pub fn keep(&mut self, actor: u32, note: &LabelPatch) {
+            let a = actor as usize;
+            let ring = self.rings[a].get_or_insert_with(|| Ring::open(&self.prefix, actor));
+            let pos = note.key.episode;
+            if self.verify {
+                assert_eq!(checksum(ring.slot(pos)), note.key.step, "slot checksum");
+            }
+            self.held[a].push_back(pos);
+            while self.held[a].len() > SLOTS - 64 {
+                let old = self.held[a].pop_front().expect("longer than SLOTS - 64");
+                ring.release(old + 1);
+            }
+        }
     }
 
     fn path(prefix: &str, id: u32) -> String {

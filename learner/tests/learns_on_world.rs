@@ -129,8 +129,8 @@ fn cpu_world_model_learns_recorded_episodes_of_the_built_in_world() {
     // maps are sharper, the zoomed crops deeper, and these 22 short episodes resolve fewer and
     // longer pairs (33 train pairs of mean Δ′ 76.5, where the predictor's held-out MAE, 45.1, loses
     // to the mean baseline's 31.9): too few to train Δ′ on (docs/world-model.md, Tests).
-    let sets = ["replay.batch=4", "replay.seq_len=16", "model.lr=3e-4", "annotator.fine_window_frac=0", "annotator.even_positions=false"];
-    let cfg = Config::load(Some("cpu"), None, &sets.map(String::from)).unwrap();
+    let mut cfg = Config::load(Some("cpu"), None, &["replay.batch=4".into(), "replay.seq_len=16".into(), "model.lr=3e-4".into()]).unwrap();
+    cfg.annotator = cfg.annotator.paper_geometry();
     let (train, train_deltas) = replay_of(&cfg, 0..16);
     let (held, _) = replay_of(&cfg, 100..106);
     let mut agent = Agent::new(&cfg, Device::Cpu).unwrap();

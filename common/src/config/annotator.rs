@@ -159,6 +159,12 @@ impl Default for AnnotatorConfig {
 }
 
 impl AnnotatorConfig {
+    /// The same settings with the paper's and reference's exploration geometry: one level of
+    /// `window_frac` boxes at the reference's integer stride (no fine level, no even spread).
+    pub fn paper_geometry(&self) -> Self {
+        Self { fine_window_frac: 0.0, even_positions: false, ..self.clone() }
+    }
+
     /// The `semantic` scorer's MineCLIP-like logit of a target fill in [0, 1]: base + scale·fill^power.
     /// The annotator scores zoom clips with it; the actor's r_clip stand-in scores real clips.
     pub fn semantic_logit(&self, fill: f64) -> f64 {
