@@ -24,6 +24,7 @@ const DRAIN_BATCH: usize = 1024;
 
 pub fn serve(cli: Cli) -> Result<()> {
     let cfg = cli.config.load()?;
+    nets::alloc::tune_for_training();
     tch::set_num_threads(cfg.learner.torch_threads as i32);
     let shutdown = Shutdown::install()?;
     let stats_file = cli.stats_file.clone().unwrap_or_else(|| cfg.run.dir.join("stats").join("learner.json"));

@@ -51,6 +51,9 @@ fn run(preset: &str, b: usize, t: usize, overrides: &[String], iters: usize, dev
 }
 
 fn main() {
+    if std::env::var_os("NETS_BENCH_PLAIN_MALLOC").is_none() {
+        nets::alloc::tune_for_training();
+    }
     tch::set_num_threads(std::env::var("NETS_BENCH_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(1));
     tch::manual_seed(0);
     let iters: usize = std::env::var("NETS_BENCH_ITERS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);

@@ -2,6 +2,7 @@
 //! the long short-term world model, mixed imagination and the actor-critic, on any tch device.
 
 pub mod agent;
+pub mod alloc;
 pub mod batch;
 pub mod behaviour;
 pub mod decoder;
