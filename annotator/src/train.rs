@@ -38,6 +38,17 @@ impl LabelledSet {
         self.tasks.is_empty()
     }
 
+    /// Per frame: its annotation (at the U-Net's size) is not flat, i.e. the target is in view
+    /// (range ≥ [`crate::eval::FLAT_RANGE`], the definition the held-out metrics use).
+    pub fn non_flat(&self) -> Vec<bool> {
+        if self.is_empty() {
+            return Vec::new();
+        }
+        let t = self.targets.flatten(1, -1);
+        let range = t.amax([1i64].as_slice(), false) - t.amin([1i64].as_slice(), false);
+        Vec::<f32>::try_from(range.to_kind(tch::Kind::Float)).expect("f32 ranges").into_iter().map(|r| r >= crate::eval::FLAT_RANGE).collect()
+    }
+
     /// From in-memory tuples (tests, synthetic data): frame, its task, its map in [0, 1].
     pub fn from_parts(items: Vec<(Sample, TaskKind, Vec<f32>)>, cfg: &UNetConfig, keep_samples: bool) -> Self {
         let s = cfg.input;
@@ -124,14 +135,78 @@ pub fn load_model(dir: &Path, device: Device) -> Result<Option<(Model, Checkpoin
     Ok(Some((model, ck)))
 }
 
-/// One epoch of minibatch Adam; returns the mean loss. `step0` and `total_steps` drive the decay.
+/// The batches of one epoch over frames whose annotation is (`positive[i]`) or is not flat:
+/// `ceil(n / batch)` batches of `batch` frames (the last one shorter), as plain shuffling gives.
+/// With `share` above the frames' own share of positives, each batch holds `round(share · its
+/// size)` positives, drawn in turn from the shuffled positives (reshuffled once all are used, so
+/// each is drawn about as often as the others), and the rest from the others likewise. Otherwise
+/// (and when either kind is missing) it is one shuffled permutation of all frames.
+pub fn epoch_batches(positive: &[bool], batch: usize, share: f64, rng: &mut rand::rngs::StdRng) -> Vec<Vec<i64>> {
+    let n = positive.len();
+    let pos: Vec<i64> = (0..n as i64).filter(|&i| positive[i as usize]).collect();
+    let neg: Vec<i64> = (0..n as i64).filter(|&i| !positive[i as usize]).collect();
+    if share <= 0.0 || pos.is_empty() || neg.is_empty() || pos.len() as f64 >= share * n as f64 {
+        let mut order: Vec<i64> = (0..n as i64).collect();
+        order.shuffle(rng);
+        return order.chunks(batch.max(1)).map(<[i64]>::to_vec).collect();
+    }
+    /// An endless round-robin over a pool, reshuffled at each pass.
+    struct Cycle {
+        pool: Vec<i64>,
+        at: usize,
+    }
+    impl Cycle {
+        fn take(&mut self, k: usize, rng: &mut rand::rngs::StdRng, out: &mut Vec<i64>) {
+            for _ in 0..k {
+                if self.at == 0 {
+                    self.pool.shuffle(rng);
+                }
+                out.push(self.pool[self.at]);
+                self.at = (self.at + 1) % self.pool.len();
+            }
+        }
+    }
+    let (mut p, mut q) = (Cycle { pool: pos, at: 0 }, Cycle { pool: neg, at: 0 });
+    let mut out = Vec::with_capacity(n.div_ceil(batch.max(1)));
+    let mut left = n;
+    while left > 0 {
+        let size = batch.max(1).min(left);
+        let k = ((share * size as f64).round() as usize).min(size);
+        let mut b = Vec::with_capacity(size);
+        p.take(k, rng, &mut b);
+        q.take(size - k, rng, &mut b);
+        b.shuffle(rng);
+        out.push(b);
+        left -= size;
+    }
+    out
+}
+
+/// Where the map peaks, scale-free: over the frames of the batch whose annotation is not flat,
+/// the cross-entropy between the annotation's upper half (values above the middle of its range,
+/// less that middle, normalised to sum 1) and the softmax of the U-Net's logits over the pixels;
+/// 0 when no frame is. Pixel MSE alone is ruled by the dark background once a target is a few
+/// pixels of a faint spot (wool, iron at 64×64): predicting dark everywhere costs it almost nothing.
+pub fn peak_loss(logits: &Tensor, targets: &Tensor) -> Tensor {
+    let y = targets.flatten(1, -1);
+    let lo = y.amin([1i64].as_slice(), true);
+    let range = y.amax([1i64].as_slice(), true) - &lo;
+    let q = (&y - &lo - &range * 0.5).relu();
+    let q = &q / q.sum_dim_intlist([1i64].as_slice(), true, tch::Kind::Float).clamp_min(1e-12);
+    let keep = range.ge(crate::eval::FLAT_RANGE as f64).to_kind(tch::Kind::Float).view([-1]);
+    let ce = -(q * logits.flatten(1, -1).log_softmax(1, tch::Kind::Float)).sum_dim_intlist([1i64].as_slice(), false, tch::Kind::Float);
+    (ce * &keep).sum(tch::Kind::Float) / keep.sum(tch::Kind::Float).clamp_min(1.0)
+}
+
+/// One epoch of minibatch Adam; returns the mean pixel MSE (without the peak loss). `step0` and `total_steps` drive the decay.
+/// Batches follow [`epoch_batches`] with `a.train_positive_share`.
 #[allow(clippy::too_many_arguments)]
 pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSet, a: &AnnotatorConfig, rng: &mut rand::rngs::StdRng, step0: usize, total_steps: usize, mut tick: impl FnMut(usize)) -> f64 {
-    let mut order: Vec<i64> = (0..set.len() as i64).collect();
-    order.shuffle(rng);
+    let batches = epoch_batches(&set.non_flat(), a.batch, a.train_positive_share, rng);
     let dev = model.vs.device();
     let (mut sum, mut n) = (0.0, 0usize);
-    for (k, idx) in order.chunks(a.batch).enumerate() {
+    for (k, idx) in batches.iter().enumerate() {
+        let idx = &idx[..];
         let t = (step0 + k) as f64 / total_steps.max(1) as f64;
         opt.set_lr(a.lr * 0.5 * (1.0 + (std::f64::consts::PI * t.min(1.0)).cos()));
         let i = Tensor::from_slice(idx);
@@ -142,10 +217,12 @@ pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSe
             y = y.flip([2]);
         }
         let ids = set.ids.index_select(0, &i).to_device(dev);
-        let pred = model.net.forward(&unet::normalize(&x, dev), &ids);
-        let loss = pred.mse_loss(&y.to_device(dev), tch::Reduction::Mean);
+        let y = y.to_device(dev);
+        let logits = model.net.forward_logits(&unet::normalize(&x, dev), &ids);
+        let mse = logits.sigmoid().mse_loss(&y, tch::Reduction::Mean);
+        let loss = if a.train_peak_loss > 0.0 { &mse + peak_loss(&logits, &y) * a.train_peak_loss } else { mse.shallow_clone() };
         opt.backward_step(&loss);
-        sum += loss.double_value(&[]) * idx.len() as f64;
+        sum += mse.double_value(&[]) * idx.len() as f64;
         n += idx.len();
         tick(idx.len());
     }
@@ -165,6 +242,8 @@ pub fn train(cfg: &Config, tasks: &[TaskKind]) -> Result<Checkpoint> {
     let layout = Layout::new(&cfg.run.dir);
     let ucfg = UNetConfig::new(a);
     let set = LabelledSet::load(&layout, tasks, Split::Train, &ucfg, false)?;
+    let positives = set.non_flat().iter().filter(|&&p| p).count();
+    tracing::info!(frames = set.len(), positives, positive_share = a.train_positive_share, "training set (positives: annotation not flat)");
     let dir = layout.unet_dir();
     let names: Vec<String> = tasks.iter().map(|t| t.name().to_string()).collect();
     let (model, mut ck) = match load_model(&dir, device(cfg))? {
@@ -198,4 +277,76 @@ pub fn train(cfg: &Config, tasks: &[TaskKind]) -> Result<Checkpoint> {
     }
     bar.finish();
     Ok(ck)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rng() -> rand::rngs::StdRng {
+        rand::rngs::StdRng::seed_from_u64(7)
+    }
+
+    #[test]
+    fn balanced_batches_hold_the_set_share_of_positives() {
+        // 2,000 frames, 10 % positives (about wool's and iron's share), batch 32.
+        let positive: Vec<bool> = (0..2000).map(|i| i % 10 == 3).collect();
+        for share in [0.25, 0.5, 0.75] {
+            let batches = epoch_batches(&positive, 32, share, &mut rng());
+            assert_eq!(batches.len(), 2000usize.div_ceil(32), "an epoch keeps its number of batches");
+            assert_eq!(batches.iter().map(Vec::len).sum::<usize>(), 2000);
+            assert!(batches[..batches.len() - 1].iter().all(|b| b.len() == 32));
+            for b in &batches {
+                let k = b.iter().filter(|&&i| positive[i as usize]).count();
+                assert_eq!(k, (share * b.len() as f64).round() as usize, "share {share}: batch of {} holds {k} positives", b.len());
+            }
+            // Round-robin: every positive is drawn, none more than once beyond the others.
+            let mut counts = vec![0usize; 2000];
+            for &i in batches.iter().flatten() {
+                counts[i as usize] += 1;
+            }
+            let pc: Vec<usize> = (0..2000).filter(|&i| positive[i]).map(|i| counts[i]).collect();
+            let (lo, hi) = (pc.iter().min().unwrap(), pc.iter().max().unwrap());
+            assert!(*lo >= 1 && hi - lo <= 1, "share {share}: positives drawn {lo}..{hi} times");
+            let total: usize = batches.iter().flatten().filter(|&&i| positive[i as usize]).count();
+            assert!((total as f64 / 2000.0 - share).abs() < 0.01, "share {share}: {total} of 2000 drawn are positives");
+        }
+    }
+
+    #[test]
+    fn peak_loss_is_lower_when_the_map_peaks_on_the_spot_and_ignores_flat_frames() {
+        let s = 16i64;
+        // A faint spot (0.12 over 0.01) at (3, 4); a flat frame.
+        let spot = Tensor::full([s, s], 0.01, (tch::Kind::Float, Device::Cpu));
+        let _ = spot.narrow(0, 3, 2).narrow(1, 4, 2).fill_(0.12);
+        let flat = Tensor::full([1, s, s], 0.01, (tch::Kind::Float, Device::Cpu));
+        let y = spot.unsqueeze(0);
+        let dark = Tensor::full([1, s, s], -4.6, (tch::Kind::Float, Device::Cpu));
+        let on = dark.copy();
+        let _ = on.narrow(1, 3, 2).narrow(2, 4, 2).fill_(-2.0);
+        let off = dark.copy();
+        let _ = off.narrow(1, 10, 2).narrow(2, 10, 2).fill_(-2.0);
+        let l = |logits: &Tensor, y: &Tensor| peak_loss(logits, y).double_value(&[]);
+        assert!(l(&on, &y) < l(&dark, &y) && l(&dark, &y) < l(&off, &y), "{} {} {}", l(&on, &y), l(&dark, &y), l(&off, &y));
+        assert_eq!(l(&off, &flat), 0.0, "a flat annotation has no peak to learn");
+        // In a batch, the flat frame adds nothing.
+        let both = (Tensor::cat(&[&on, &off], 0), Tensor::cat(&[&y, &flat], 0));
+        assert!((l(&both.0, &both.1) - l(&on, &y)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn zero_share_or_enough_positives_is_plain_shuffling() {
+        let sparse: Vec<bool> = (0..100).map(|i| i % 10 == 0).collect();
+        let dense: Vec<bool> = (0..100).map(|i| i % 10 < 6).collect();
+        for (positive, share) in [(&sparse, 0.0), (&dense, 0.5), (&vec![false; 100], 0.5), (&vec![true; 100], 0.5)] {
+            let batches = epoch_batches(positive, 32, share, &mut rng());
+            assert_eq!(batches.iter().map(Vec::len).collect::<Vec<_>>(), vec![32, 32, 32, 4]);
+            let mut all: Vec<i64> = batches.concat();
+            let mut reference: Vec<i64> = (0..100).collect();
+            reference.shuffle(&mut rng());
+            assert_eq!(all, reference, "the same permutation as plain shuffling with the same seed");
+            all.sort();
+            assert_eq!(all, (0..100).collect::<Vec<i64>>());
+        }
+    }
 }

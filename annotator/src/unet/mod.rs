@@ -97,6 +97,11 @@ impl UNet {
     /// `images`: [B, 3, S, S] from [`normalize`]; `ids`: [B, T] from [`crate::text::tokenize`].
     /// Returns the map [B, S, S] in (0, 1).
     pub fn forward(&self, images: &Tensor, ids: &Tensor) -> Tensor {
+        self.forward_logits(images, ids).sigmoid()
+    }
+
+    /// The map before its sigmoid, [B, S, S] (training's peak loss reads it).
+    pub fn forward_logits(&self, images: &Tensor, ids: &Tensor) -> Tensor {
         let t = self.encode_text(ids);
         let mut x = self.embed_norm.forward(&self.embed.forward(images).permute([0, 2, 3, 1]));
         let stages = self.enc.len();
@@ -120,7 +125,7 @@ impl UNet {
             }
         }
         let x = self.final_expand.forward(&self.final_norm.forward(&x));
-        self.head.forward(&x).squeeze_dim(3).sigmoid()
+        self.head.forward(&x).squeeze_dim(3)
     }
 }
 

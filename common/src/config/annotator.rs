@@ -93,6 +93,17 @@ pub struct AnnotatorConfig {
     pub lr: f64,
     pub batch: usize,
     pub train_seed: u64,
+    /// Balanced sampling: every training batch holds at least this share of frames whose
+    /// annotation is not flat (the target in view), drawn round-robin from the shuffled positives,
+    /// the rest from the shuffled others; an epoch keeps its number of batches. 0 = plain
+    /// shuffling (the reference), and a task whose own share of positives is already higher is
+    /// shuffled plainly too. With ~10 % positives (wool, iron) an MSE-trained U-Net learns a dark
+    /// map everywhere (docs/annotator.md, Experiments).
+    pub train_positive_share: f64,
+    /// Weight of a scale-free peak loss added to the pixel MSE: the cross-entropy between the upper
+    /// half of a non-flat annotation and the softmax of the U-Net's logits over the pixels
+    /// (`train::peak_loss`). 0 = the reference's plain MSE.
+    pub train_peak_loss: f64,
     /// libtorch intra-op threads for train/eval/serve. Above 1, run with OMP_WAIT_POLICY=PASSIVE on
     /// a shared machine: spinning OpenMP threads collapse throughput 5–10× (docs/annotator.md).
     pub torch_threads: usize,
@@ -148,6 +159,8 @@ impl Default for AnnotatorConfig {
             lr: 2e-3,
             batch: 32,
             train_seed: 1234,
+            train_positive_share: 0.0,
+            train_peak_loss: 0.0,
             torch_threads: 1,
             strip_frames: 6,
             serve_max_batch: 32,
@@ -235,6 +248,12 @@ impl AnnotatorConfig {
         }
         if self.unet_window == 0 || self.text_dim == 0 || self.text_max_tokens == 0 || self.batch == 0 {
             return bad("unet_window/text_dim/text_max_tokens/batch", "0".into(), "at least 1");
+        }
+        if !(self.train_positive_share >= 0.0 && self.train_positive_share <= 1.0) {
+            return bad("train_positive_share", self.train_positive_share.to_string(), "in [0, 1] (0 = plain shuffling)");
+        }
+        if !(self.train_peak_loss >= 0.0 && self.train_peak_loss <= 100.0) {
+            return bad("train_peak_loss", self.train_peak_loss.to_string(), "in [0, 100] (0 = plain MSE)");
         }
         if !(self.lr > 0.0 && self.lr < 1.0) {
             return bad("lr", self.lr.to_string(), "in (0, 1)");
