@@ -199,10 +199,11 @@ pub fn peak_loss(logits: &Tensor, targets: &Tensor) -> Tensor {
 }
 
 /// One epoch of minibatch Adam; returns the mean pixel MSE (without the peak loss). `step0` and `total_steps` drive the decay.
-/// Batches follow [`epoch_batches`] with `a.train_positive_share`.
+/// Batches follow [`epoch_batches`] with `a.train_positive_share` over `positive`
+/// ([`LabelledSet::non_flat`] of `set`, computed once for all epochs).
 #[allow(clippy::too_many_arguments)]
-pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSet, a: &AnnotatorConfig, rng: &mut rand::rngs::StdRng, step0: usize, total_steps: usize, mut tick: impl FnMut(usize)) -> f64 {
-    let batches = epoch_batches(&set.non_flat(), a.batch, a.train_positive_share, rng);
+pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSet, positive: &[bool], a: &AnnotatorConfig, rng: &mut rand::rngs::StdRng, step0: usize, total_steps: usize, mut tick: impl FnMut(usize)) -> f64 {
+    let batches = epoch_batches(positive, a.batch, a.train_positive_share, rng);
     let dev = model.vs.device();
     let (mut sum, mut n) = (0.0, 0usize);
     for (k, idx) in batches.iter().enumerate() {
@@ -242,7 +243,8 @@ pub fn train(cfg: &Config, tasks: &[TaskKind]) -> Result<Checkpoint> {
     let layout = Layout::new(&cfg.run.dir);
     let ucfg = UNetConfig::new(a);
     let set = LabelledSet::load(&layout, tasks, Split::Train, &ucfg, false)?;
-    let positives = set.non_flat().iter().filter(|&&p| p).count();
+    let positive = set.non_flat();
+    let positives = positive.iter().filter(|&&p| p).count();
     tracing::info!(frames = set.len(), positives, positive_share = a.train_positive_share, "training set (positives: annotation not flat)");
     let dir = layout.unet_dir();
     let names: Vec<String> = tasks.iter().map(|t| t.name().to_string()).collect();
@@ -268,7 +270,7 @@ pub fn train(cfg: &Config, tasks: &[TaskKind]) -> Result<Checkpoint> {
     bar.set_position((ck.epoch * set.len()) as u64);
     let t0 = std::time::Instant::now();
     while ck.epoch < a.epochs {
-        let loss = train_epoch(&model, &mut opt, &set, a, &mut rng, ck.epoch * steps_per_epoch, a.epochs * steps_per_epoch, |n| bar.inc(n as u64));
+        let loss = train_epoch(&model, &mut opt, &set, &positive, a, &mut rng, ck.epoch * steps_per_epoch, a.epochs * steps_per_epoch, |n| bar.inc(n as u64));
         ck.epoch += 1;
         ck.losses.push(loss);
         save(&dir, &model, &ck)?;

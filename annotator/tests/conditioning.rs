@@ -64,6 +64,7 @@ fn tree_and_water_instructions_peak_on_their_targets() {
     }
     let ucfg = UNetConfig::new(&cfg.annotator);
     let set = LabelledSet::from_parts(items, &ucfg, false);
+    let positive = set.non_flat();
     let model = Model::new(&ucfg, tch::Device::Cpu);
     let mut a = cfg.annotator.clone();
     a.batch = 16;
@@ -73,7 +74,7 @@ fn tree_and_water_instructions_peak_on_their_targets() {
     let mut opt = tch::nn::Adam::default().build(&model.vs, a.lr).unwrap();
     let mut loss = 0.0;
     for e in 0..epochs {
-        loss = train_epoch(&model, &mut opt, &set, &a, &mut rng, e * steps, epochs * steps, |_| {});
+        loss = train_epoch(&model, &mut opt, &set, &positive, &a, &mut rng, e * steps, epochs * steps, |_| {});
     }
     let test: Vec<Sample> = (0..30).map(|i| frame(&mut rng, 1000 + i)).collect();
     let (mut tree_ok, mut water_ok, mut labels_ok) = (0, 0, 0);
