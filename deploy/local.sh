@@ -15,12 +15,13 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
 ACTORS=1 TASK=water PRESET=cpu STEPS=0 RUN_DIR="" PROFILE=release RESUME=0 ANNOTATOR=1 EXTRA=() ABLATE=()
+TASK_GIVEN=0 PRESET_GIVEN=0
 usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --actors) ACTORS="${2:?--actors needs a number}"; shift 2 ;;
-    --task) TASK="${2:?--task needs a name}"; shift 2 ;;
-    --preset) PRESET="${2:?--preset needs a name}"; shift 2 ;;
+    --task) TASK="${2:?--task needs a name}"; TASK_GIVEN=1; shift 2 ;;
+    --preset) PRESET="${2:?--preset needs a name}"; PRESET_GIVEN=1; shift 2 ;;
     --steps) STEPS="${2:?--steps needs a number}"; shift 2 ;;
     --run-dir) RUN_DIR="${2:?--run-dir needs a path}"; shift 2 ;;
     --resume) RESUME=1; shift ;;
@@ -42,6 +43,24 @@ fi
 if [ "$RESUME" = 1 ] && [ ! -d "$RUN_DIR/checkpoint" ] && [ ! -d "$RUN_DIR/episodes" ]; then
   echo "local.sh: --resume: $RUN_DIR holds no checkpoint or episodes to continue from" >&2; exit 2
 fi
+# A resumed run continues with the settings it was started with (its config.toml, where every
+# --set of the first launch is written), not with today's preset: only what is passed again
+# (-- --set ...) changes. Its task and preset are its own; naming others is refused.
+SAVED=""
+if [ "$RESUME" = 1 ] && [ -f "$RUN_DIR/config.toml" ]; then
+  SAVED="$RUN_DIR/config.toml"
+  # saved SECTION KEY: a string value of config.toml ("" = the top level, before any section).
+  saved() { awk -v want="$1" -v key="$2" '/^\[/ { sec = substr($0, 2, length($0) - 2); next }
+    sec == want && $1 == key && $2 == "=" { gsub(/"/, "", $3); print $3; exit }' "$SAVED"; }
+  same() { # same NAME SAVED_VALUE GIVEN_VALUE WAS_GIVEN
+    if [ "$4" = 1 ] && [ "$2" != "$3" ]; then
+      echo "local.sh: --resume: $RUN_DIR was run with $1 $2, not $3; drop --$1 or start a new run" >&2; exit 2
+    fi
+  }
+  same task "$(saved world task)" "$TASK" "$TASK_GIVEN"
+  same preset "$(saved "" preset)" "$PRESET" "$PRESET_GIVEN"
+  TASK=$(saved world task) PRESET=$(saved "" preset)
+fi
 
 "$ROOT/deploy/setup.sh"
 # Actors and annotator run one libtorch thread; the learner sets its own (learner.torch_threads),
@@ -60,7 +79,11 @@ fi
 
 mkdir -p "$RUN_DIR/logs" "$RUN_DIR/pids"
 PREFIX="local-$$"
-ARGS=(--preset "$PRESET" --run-dir "$RUN_DIR" --prefix "$PREFIX" --set "actor.count=$ACTORS" --set "world.task=\"$TASK\"")
+if [ -n "$SAVED" ]; then
+  ARGS=(--config "$SAVED" --run-dir "$RUN_DIR" --prefix "$PREFIX" --set "actor.count=$ACTORS")
+else
+  ARGS=(--preset "$PRESET" --run-dir "$RUN_DIR" --prefix "$PREFIX" --set "actor.count=$ACTORS" --set "world.task=\"$TASK\"")
+fi
 [ "$ANNOTATOR" = 0 ] && ARGS+=(--set actor.use_annotator=false)
 for e in "${ABLATE[@]}" "${EXTRA[@]}"; do ARGS+=("$e"); done
 # Validate the config once, up front, so a typo is one clear line instead of N crashed actors.

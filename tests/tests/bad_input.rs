@@ -99,3 +99,24 @@ fn local_sh_refuses_bad_flags() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn local_sh_resume_refuses_another_task() {
+    // A run dir as a stopped run leaves it: its config.toml and a checkpoint dir.
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    std::fs::create_dir_all(run.join("checkpoint")).unwrap();
+    std::fs::write(run.join("config.toml"), "preset = \"cpu\"\n\n[run]\nseed = 0\n\n[world]\ntask = \"wool\"\n").unwrap();
+    for (args, needle) in [(vec!["--task", "log"], "task wool, not log"), (vec!["--preset", "tiny"], "preset cpu, not tiny")] {
+        let out = Command::new(workspace_root().join("deploy/local.sh"))
+            .args(["--resume", "--run-dir"])
+            .arg(&run)
+            .args(&args)
+            .env("LSI_BIN_DIR", "/nonexistent")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}

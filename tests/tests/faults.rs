@@ -12,7 +12,7 @@ use tests::{bin, local_pid, wait_for, workspace_root, LocalSh};
 const T: Duration = Duration::from_secs(180);
 
 
-fn local(tmp: &Path, run: &Path, resume: bool) -> LocalSh {
+fn local(tmp: &Path, run: &Path, resume: bool, extra: &[&str]) -> LocalSh {
     let log = std::fs::OpenOptions::new().create(true).append(true).open(tmp.join("local.log")).unwrap();
     let mut cmd = Command::new(workspace_root().join("deploy/local.sh"));
     cmd.args(["--actors", "2", "--preset", "tiny", "--task", "log", "--no-annotator", "--steps", "4000", "--run-dir"]).arg(run);
@@ -20,7 +20,7 @@ fn local(tmp: &Path, run: &Path, resume: bool) -> LocalSh {
         cmd.arg("--resume");
     }
     // Short episodes, so that many are on disk when the learner is killed.
-    cmd.args(["--", "--set", "world.max_steps=200"]);
+    cmd.args(["--", "--set", "world.max_steps=200"]).args(extra);
     let child = cmd
         .env("LSI_BIN_DIR", bin("actor").parent().unwrap())
         .stdout(log.try_clone().unwrap())
@@ -54,7 +54,8 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     let log = || std::fs::read_to_string(tmp.path().join("local.log")).unwrap_or_default();
     let received = |run: &Path| read_json::<LearnerStats>(&run.join("stats/learner.json")).map(|s| s.env_steps).unwrap_or(0);
 
-    let mut first = local(tmp.path(), &run, false);
+    // A setting given only at the first launch: the resumed run must keep it (its config.toml).
+    let mut first = local(tmp.path(), &run, false, &["--set", "behaviour.entropy=0.0004"]);
     let mut victim = 0u32;
     for k in 1..=3 {
         wait_for("the run to make progress", T, || (received(&run) > 600 * k).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
@@ -71,7 +72,7 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     assert!(!status.success(), "the run must stop when the learner dies\n{}", log());
     let on_disk_before = episodes_on_disk(&run);
 
-    let mut second = local(tmp.path(), &run, true);
+    let mut second = local(tmp.path(), &run, true, &[]);
     let status = finish(&mut second, "the resumed run to finish", log);
     let text = log();
     assert!(status.success(), "{text}");
@@ -85,4 +86,6 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     assert!(on_disk["episodes"].as_u64() > on_disk_before["episodes"].as_u64(), "the resumed run added episodes");
     assert!(ls.env_steps >= ls.replay_steps, "step counter {} < steps on disk {}", ls.env_steps, ls.replay_steps);
     assert!(!run.join("pids").exists());
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(config.contains("entropy = 0.0004"), "the resumed run lost the first launch's --set:\n{config}");
 }
