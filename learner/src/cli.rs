@@ -42,6 +42,13 @@ pub enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// What the checkpoint's model predicts at the successes on disk: reward and end at the
+    /// success step, and per action one step before it (reward, end, value, actor probability).
+    Probe {
+        /// The most recent successful episodes to read.
+        #[arg(long, default_value_t = 50)]
+        episodes: usize,
+    },
     /// Redraw a run's curves (<run dir>/plots/*.png) from its metrics, as the learner does at
     /// every checkpoint.
     Plots {

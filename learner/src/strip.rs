@@ -10,9 +10,9 @@
 use anyhow::{bail, Context, Result};
 use common::config::Config;
 use common::episode_file::{list_episodes, read_episode, EpisodeData};
-use common::tuple::{flags, NO_ACTION, OBS_H, OBS_W};
+use common::tuple::{flags, OBS_H, OBS_W};
 use image::{imageops, Rgb, RgbImage};
-use nets::rssm::{action_vector, jump_token};
+use nets::rssm::jump_token;
 use nets::Agent;
 use std::path::Path;
 use tch::{Device, Kind, Tensor};
@@ -32,14 +32,7 @@ pub fn draw(cfg: &Config, out: &Path) -> Result<()> {
     let wm = &agent.wm;
     let _guard = tch::no_grad_guard();
     let t = steps.len() as i64;
-    let obs = Tensor::from_slice(&steps.iter().flat_map(|s| s.obs).collect::<Vec<u8>>()).reshape([t, OBS_H as i64, OBS_W as i64, 3]);
-    let map = Tensor::from_slice(&steps.iter().flat_map(|s| s.affordance).collect::<Vec<u8>>()).reshape([t, OBS_H as i64, OBS_W as i64]);
-    let reward = Tensor::from_slice(&steps.iter().map(|s| s.reward).collect::<Vec<f32>>());
-    let action: Vec<i64> = steps.iter().enumerate().map(|(k, s)| if k == 0 || s.action == NO_ACTION { -1 } else { i64::from(s.action) }).collect();
-    let first = Tensor::from_slice(&(0..t).map(|k| f32::from(u8::from(k == 0))).collect::<Vec<f32>>()).reshape([1, t]);
-    let embed = wm.embed(&obs, &map, &reward).reshape([1, t, -1]);
-    let (post, _) = wm.rssm.observe(&embed, &action_vector(&Tensor::from_slice(&action).reshape([1, t])), &first);
-    let post = post.flatten_bt();
+    let post = crate::probe::filter(wm, steps);
     let last = post.index_select(&Tensor::from_slice(&[t - 1]));
     let jumped = wm.rssm.img_step(&last, &jump_token(1, Device::Cpu));
     // The posterior after the jump, had the model seen the actor's o′ (what training fits).
