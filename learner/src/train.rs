@@ -82,7 +82,7 @@ impl Trainer {
                 std::thread::sleep(Duration::from_millis(5));
                 continue;
             }
-            let sampled = self.shared.replay.lock().expect("replay lock").sample_into(&mut rng, b, t, &mut batch);
+            let sampled = self.shared.replay.lock().expect("replay lock").sample_rewarded_into(&mut rng, b, t, self.cfg.replay.reward_share, &mut batch);
             if !sampled {
                 std::thread::sleep(Duration::from_millis(20));
                 continue;

@@ -158,6 +158,10 @@ pub struct ReplayConfig {
     pub batch: usize,
     /// Steps per sequence (reference: 32).
     pub seq_len: usize,
+    /// Share of a batch's chunks drawn around a step with a task reward (reference: 0, uniform
+    /// chunks). With a sparse success reward, uniform chunks show the reward head a success so
+    /// rarely that it never predicts one (docs/end-to-end.md, "What the model predicted").
+    pub reward_share: f64,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -277,7 +281,7 @@ impl Default for Config {
                 shm_dir: "/dev/shm".into(),
                 max_weights_mib: 64,
             },
-            replay: ReplayConfig { capacity_steps: 100_000, batch: 16, seq_len: 32 },
+            replay: ReplayConfig { capacity_steps: 100_000, batch: 16, seq_len: 32, reward_share: 0.0 },
             learner: LearnerConfig {
                 train_ratio: 16.0,
                 prefill_steps: 2500,

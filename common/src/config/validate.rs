@@ -41,6 +41,9 @@ impl Config {
         let r = &self.replay;
         range("replay.batch", r.batch, 1, 4096)?;
         range("replay.seq_len", r.seq_len, 2, 4096)?;
+        if !(0.0..=1.0).contains(&r.reward_share) {
+            return Err(bad("replay.reward_share", r.reward_share, "a share in [0, 1]"));
+        }
         if r.capacity_steps < r.batch * r.seq_len {
             return Err(bad(
                 "replay.capacity_steps",

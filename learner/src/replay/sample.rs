@@ -93,10 +93,39 @@ impl Replay {
         self.sample_into(rng, batch, seq_len, &mut out).then_some(out)
     }
 
+    /// [`Self::sample_into`] where each chunk, with probability `reward_share`, holds a step with a
+    /// task reward (uniform over those steps, at a uniform place in the chunk, after at least one
+    /// step of context where the episode has it). 0 is the reference's uniform sampling.
+    pub fn sample_rewarded_into(&self, rng: &mut (impl rand::Rng + ?Sized), batch: usize, seq_len: usize, reward_share: f64, out: &mut Batch) -> bool {
+        let rewarded = if reward_share > 0.0 { self.rewarded_steps() } else { Vec::new() };
+        self.sample_chunks(rng, batch, seq_len, out, |rng| {
+            if rewarded.is_empty() || !rng.random_bool(reward_share.min(1.0)) {
+                return None;
+            }
+            let (order, i) = rewarded[rng.random_range(0..rewarded.len())];
+            let back = if i == 0 { 0 } else { rng.random_range(1..=i.min(seq_len - 1)) };
+            Some((order, i - back))
+        })
+    }
+
+    /// (arrival order, index) of every stored step whose task reward is not 0, in order.
+    fn rewarded_steps(&self) -> Vec<(u64, usize)> {
+        let mut v = Vec::new();
+        for (&order, ep) in self.episodes.iter().filter(|(_, e)| e.len() >= 2) {
+            v.extend(ep.slots.iter().enumerate().filter(|(_, &slot)| self.short.scalars(slot).reward != 0.0).map(|(i, _)| (order, i)));
+        }
+        v
+    }
+
     /// [`Self::sample`] into the buffers of `out`, which only grow. Episodes are drawn with
     /// probability ∝ length (in-progress ones too, those under 2 steps never), the first at a
     /// uniform start in [0, len − 2], the rest from their start when a chunk runs past an end.
     pub fn sample_into(&self, rng: &mut (impl rand::Rng + ?Sized), batch: usize, seq_len: usize, out: &mut Batch) -> bool {
+        self.sample_chunks(rng, batch, seq_len, out, |_| None)
+    }
+
+    /// The chunks of a batch; `forced` may name the (episode, start) of a chunk's first part.
+    fn sample_chunks<R: rand::Rng + ?Sized>(&self, rng: &mut R, batch: usize, seq_len: usize, out: &mut Batch, mut forced: impl FnMut(&mut R) -> Option<(u64, usize)>) -> bool {
         let mut weights = std::mem::take(&mut out.weights);
         weights.clear();
         let mut total = 0u64;
@@ -117,9 +146,15 @@ impl Replay {
         for b in 0..batch {
             let mut t = 0;
             let mut first = true;
+            let mut chosen = forced(&mut *rng);
             while t < seq_len {
-                let ep = pick(&mut *rng);
-                let start = if first { rng.random_range(0..ep.len() - 1) } else { 0 };
+                let (ep, start) = match chosen.take() {
+                    Some((order, start)) => (&self.episodes[&order], start),
+                    None => {
+                        let ep = pick(&mut *rng);
+                        (ep, if first { rng.random_range(0..ep.len() - 1) } else { 0 })
+                    }
+                };
                 let n = (ep.len() - start).min(seq_len - t);
                 for k in 0..n {
                     self.copy_step(ep, start + k, b * seq_len + t + k, out);

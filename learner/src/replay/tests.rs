@@ -275,3 +275,38 @@ fn sampling_needs_an_episode_of_two_steps_and_reuses_buffers() {
     assert!(r.sample_into(&mut rng, 2, 4, &mut b));
     assert_eq!(b.obs.as_ptr(), ptr, "the second batch reuses the first one's buffer");
 }
+
+#[test]
+fn reward_share_puts_a_rewarded_step_in_that_share_of_chunks() {
+    // Three 200-step episodes; only the last step of one has a task reward (a success).
+    let mut r = Replay::new(1000);
+    for (actor, episode) in [(0, 1), (1, 2), (2, 3)] {
+        for s in 0..200 {
+            let mut t = step(actor, episode, s, 200);
+            t.reward = if episode == 2 && s == 199 { 1.0 } else { 0.0 };
+            r.insert_short(&t).unwrap();
+        }
+    }
+    let (seq, n) = (16, 4000);
+    let holds = |b: &Batch, row: usize| b.reward[row * seq..][..seq].iter().any(|&x| x > 0.0);
+    let mut rng = StdRng::seed_from_u64(1);
+    let mut batch = Batch::default();
+    // Uniform chunks hold it in about 16 / 600 of rows.
+    let uniform = (0..n).filter(|_| r.sample_rewarded_into(&mut rng, 1, seq, 0.0, &mut batch) && holds(&batch, 0)).count();
+    assert!((uniform as f64 / n as f64) < 0.05, "uniform: {uniform} of {n}");
+    let mut places = [0usize; 16];
+    let mut with = 0;
+    for _ in 0..n {
+        assert!(r.sample_rewarded_into(&mut rng, 1, seq, 0.25, &mut batch));
+        if let Some(k) = batch.reward[..seq].iter().position(|&x| x > 0.0) {
+            with += 1;
+            places[k] += 1;
+            // Its own episode's steps lead up to it: it is never a chunk's first step.
+            assert!(k >= 1 && batch.is_first[k] == 0.0, "the rewarded step has context");
+        }
+    }
+    let share = with as f64 / n as f64;
+    assert!((0.23..0.31).contains(&share), "share 0.25 (plus the uniform rows that hit it): {share}");
+    // Spread over places 1..15 in the chunk, not always the last.
+    assert!(places[1..].iter().all(|&c| c > 20), "places {places:?}");
+}
