@@ -13,6 +13,14 @@ pub struct StepResult {
     pub success: bool,
 }
 
+impl StepResult {
+    /// c_t = 0 for this step: death, and with `actor.terminal_on_success` a success too. A
+    /// time-out never is (the episode could have gone on).
+    pub fn is_terminal(&self, terminal_on_success: bool) -> bool {
+        self.terminal || (self.success && terminal_on_success)
+    }
+}
+
 pub trait Environment {
     /// Start an episode in the world made from `seed`; the agent observation is then in `obs()`.
     fn reset(&mut self, seed: u64) -> Result<()>;
@@ -102,4 +110,21 @@ impl Environment for WorldEnv {
 
 fn result(out: world::StepOut) -> StepResult {
     StepResult { reward: out.reward, done: out.done, terminal: out.info.death, success: out.info.success }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::StepResult;
+
+    #[test]
+    fn death_is_terminal_success_only_when_asked_time_out_never() {
+        let step = |done, terminal, success| StepResult { reward: f32::from(u8::from(success)), done, terminal, success };
+        let (death, success, timeout, running) = (step(true, true, false), step(true, false, true), step(true, false, false), step(false, false, false));
+        for on_success in [false, true] {
+            assert!(death.is_terminal(on_success));
+            assert_eq!(success.is_terminal(on_success), on_success);
+            assert!(!timeout.is_terminal(on_success));
+            assert!(!running.is_terminal(on_success));
+        }
+    }
 }

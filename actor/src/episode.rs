@@ -171,7 +171,7 @@ impl Actor {
                     self.stats.successes += 1;
                 }
             }
-            if out.terminal {
+            if out.is_terminal(self.cfg.actor.terminal_on_success) {
                 step_flags |= flags::IS_TERMINAL;
             }
             self.housekeeping()?;

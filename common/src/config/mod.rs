@@ -99,6 +99,9 @@ pub struct ActorConfig {
     /// Keep acting past done until the episode's pending pairs resolve (reference), instead of
     /// marking them unresolved at the end (paper's setting, default).
     pub extend_past_done: bool,
+    /// Mark the success step terminal (c = 0) as well as death. The reference marks only death,
+    /// so its model imagines the agent going on, and rewarded, after a success (default false).
+    pub terminal_on_success: bool,
 }
 
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
@@ -273,6 +276,7 @@ impl Default for Config {
                 zoom_rule: ZoomRule::Paper,
                 g_form: GForm::DiscountedSum,
                 extend_past_done: false,
+                terminal_on_success: false,
             },
             transport: TransportConfig {
                 prefix: String::new(),

@@ -51,6 +51,11 @@ fn impossible_values_are_refused() {
     assert!(e.contains("annotator.collect_face_target") && e.contains("1.5") && e.contains("[0, 1]"), "{e}");
     let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
     assert!(e.contains("section.key=value"), "{e}");
+    let e = Config::load(None, None, &["replay.reward_share=1.5".into()]).unwrap_err().to_string();
+    assert!(e.contains("replay.reward_share = 1.5") && e.contains("[0, 1]"), "{e}");
+    let both = ["actor.terminal_on_success=true".into(), "actor.extend_past_done=true".into()];
+    let e = Config::load(None, None, &both).unwrap_err().to_string();
+    assert!(e.contains("actor.terminal_on_success") && e.contains("extend_past_done"), "{e}");
 }
 
 #[test]

@@ -32,6 +32,10 @@ impl Config {
         if !(self.actor.alpha.is_finite() && self.actor.alpha >= 0.0) {
             return Err(bad("actor.alpha", self.actor.alpha, "must be a number ≥ 0"));
         }
+        if self.actor.terminal_on_success && self.actor.extend_past_done {
+            // A terminal step cannot be followed by more steps of the same episode.
+            return Err(bad("actor.terminal_on_success", true, "not with actor.extend_past_done = true, which acts on after a success"));
+        }
         let t = &self.transport;
         range("transport.subscriber_buffer", t.subscriber_buffer, 1, 1 << 20)?;
         range("transport.max_weights_mib", t.max_weights_mib, 1, 16 * 1024)?;
