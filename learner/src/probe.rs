@@ -74,7 +74,7 @@ pub fn run(cfg: &Config, max_episodes: usize) -> Result<()> {
         let rows = before.index_select(&Tensor::zeros([n_act as i64], (Kind::Int64, Device::Cpu)));
         let next = wm.rssm.img_step(&rows, &action_vector(&Tensor::arange(n_act as i64, (Kind::Int64, Device::Cpu))));
         let nf = next.feat();
-        let r = wm.twohot.mean(&wm.reward.forward(&nf)) + wm.twohot.mean(&wm.intrinsic.forward(&nf));
+        let r = wm.imagined_reward(&nf, !cfg.behaviour.no_intrinsic);
         let e = wm.end.forward_flag(&nf).sigmoid();
         let v = wm.twohot.mean(&beh.critic.head.forward(&nf));
         for a in 0..n_act {

@@ -146,10 +146,7 @@ pub fn imagine(wm: &WorldModel, actor: &Actor, start: &LatentState, s: ImagineSe
         let feat = Tensor::stack(&feats, 0);
         let h = feat.size()[0] - 1;
         let next = feat.narrow(0, 1, h);
-        let mut reward = wm.twohot.mean(&wm.reward.forward(&next));
-        if s.intrinsic {
-            reward = reward + wm.twohot.mean(&wm.intrinsic.forward(&next));
-        }
+        let reward = wm.imagined_reward(&next, s.intrinsic);
         // e(ŝ_t) of the states the jump rule already scored, plus the rest.
         let scored = ends.len() as i64;
         ends.push(wm.end.forward_flag(&feat.narrow(0, scored, feat.size()[0] - scored)).sigmoid());

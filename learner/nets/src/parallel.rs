@@ -66,10 +66,7 @@ pub fn imagine_parallel(wm: &WorldModel, actor: &Actor, start: &LatentState, s: 
         let feat = Tensor::stack(&feats, 0);
         let (l, h) = (feat.size()[0], feat.size()[0] - 1);
         let next = feat.narrow(0, 1, h);
-        let mut reward = wm.twohot.mean(&wm.reward.forward(&next));
-        if s.intrinsic {
-            reward = reward + wm.twohot.mean(&wm.intrinsic.forward(&next));
-        }
+        let reward = wm.imagined_reward(&next, s.intrinsic);
         // e(ŝ_t): the jump rule scored the main rows' first H states; the rest here.
         let main_last = wm.end.forward_flag(&feat.narrow(0, h, 1).narrow(1, 0, m)).sigmoid();
         let branch_end = wm.end.forward_flag(&feat.narrow(1, m, m)).sigmoid();

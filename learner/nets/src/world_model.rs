@@ -94,6 +94,17 @@ impl WorldModel {
         self.encoder.forward(&image_channels(obs, map), obs_reward)
     }
 
+    /// r̂ of imagined states: the task reward head, plus the intrinsic head unless the
+    /// `no_intrinsic` ablation drops it.
+    pub fn imagined_reward(&self, feat: &Tensor, intrinsic: bool) -> Tensor {
+        let r = self.twohot.mean(&self.reward.forward(feat));
+        if intrinsic {
+            r + self.twohot.mean(&self.intrinsic.forward(feat))
+        } else {
+            r
+        }
+    }
+
     /// Point predictions of the interval predictor (Δ̂′, Ĝ′) for pre/post-jump features.
     pub fn interval(&self, feat_before: &Tensor, feat_after: &Tensor) -> Option<(Tensor, Tensor)> {
         let (d, g) = (self.delta.as_ref()?, self.g.as_ref()?);
