@@ -31,4 +31,6 @@ pub struct Cli {
 pub enum Cmd {
     /// Run a policy on held-out world seeds and write its success rate and mean steps.
     Eval(crate::eval::EvalArgs),
+    /// Sum the partial summaries of a sharded evaluation into its table.
+    EvalMerge(crate::eval::MergeArgs),
 }

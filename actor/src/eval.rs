@@ -2,6 +2,9 @@
 //! success rate and mean steps (a failure counts max steps), as the paper's table reports them.
 //! Each evaluation writes `<out>/<label>.json`; the Markdown and CSV tables are remade from every
 //! summary in `<out>`, so the runs of an experiment line up side by side.
+//! With `--shards K` K processes share the episodes (shard i takes every K-th from i; every
+//! episode is seeded by its index, so the episodes are those of one process) and
+//! `actor eval-merge` sums their partial summaries.
 
 use crate::env::{Environment, WorldEnv};
 use crate::policy::Acting;
@@ -41,9 +44,27 @@ pub struct EvalArgs {
     /// iceoryx2 prefix of the annotator that serves this run's maps (when the run used one).
     #[arg(long)]
     pub prefix: Option<String>,
+    /// This process's share of the episodes: those with index ≡ shard (mod shards).
+    #[arg(long, default_value_t = 0)]
+    pub shard: u32,
+    /// Processes sharing the episodes. With more than one, each writes a partial summary under
+    /// `<out>/shards/` and `actor eval-merge` makes the table.
+    #[arg(long, default_value_t = 1)]
+    pub shards: u32,
     /// Config overrides on top of the run's config.toml.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct MergeArgs {
+    /// The `--out` the shards wrote to.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub label: String,
+    #[arg(long)]
+    pub shards: u32,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -72,6 +93,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     }
     .load()
     .with_context(|| format!("cannot load the config of the run in {}", args.run_dir.display()))?;
+    if args.shards == 0 || args.shard >= args.shards {
+        bail!("--shard {} --shards {}: the shard must be below the number of shards (≥ 1)", args.shard, args.shards);
+    }
     let random = match args.policy.as_str() {
         "random" => true,
         "greedy" | "sample" => false,
@@ -89,21 +113,25 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     let mut env = WorldEnv::new(&cfg.world)?;
     let services;
     let client: Option<Box<dyn MapSource>> = if cfg.actor.use_annotator {
-        services = common::service::Services::new("eval", &cfg.service_prefix(), 1, &cfg.transport)?;
-        Some(Box::new(services.affordance_client(0, env.task_index())?))
+        services = common::service::Services::new(&format!("eval-{}", args.shard), &cfg.service_prefix(), cfg.actor.count.max(args.shards as usize), &cfg.transport)?;
+        Some(Box::new(services.affordance_client(args.shard, env.task_index())?))
     } else {
         None
     };
     let state = std::env::temp_dir().join(format!("lsi-eval-{}.json", std::process::id()));
     let mut shaping = Shaping::new(client, state, &cfg, env.target_class());
-    let mut rng = rand::rngs::StdRng::seed_from_u64(args.seed_base);
-    let bar = ProgressBar::new(u64::from(args.episodes)).with_style(ProgressStyle::with_template("eval {bar:30} {pos}/{len} episodes, {msg}").expect("template"));
+    let mine: Vec<u32> = (args.shard..args.episodes).step_by(args.shards as usize).collect();
+    let bar = ProgressBar::new(mine.len() as u64).with_style(ProgressStyle::with_template("eval {bar:30} {pos}/{len} episodes, {msg}").expect("template"));
     let (mut successes, mut steps, mut returns) = (0u32, 0u64, 0f64);
-    for i in 0..args.episodes {
+    for (done, &i) in mine.iter().enumerate() {
         if stop.requested() {
-            bail!("stopped after {i} of {} episodes; no table written", args.episodes);
+            bail!("stopped after {done} of {} episodes; no table written", mine.len());
         }
-        env.reset(args.seed_base + u64::from(i))?;
+        // Every draw of an episode is seeded by its index, so sharding changes no episode.
+        let seed = args.seed_base + u64::from(i);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        tch::manual_seed(seed as i64);
+        env.reset(seed)?;
         shaping.reset();
         let (mut reward, mut prev, mut n, mut ret) = (0f32, None, 0u32, 0f64);
         let success = loop {
@@ -130,29 +158,97 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         successes += u32::from(success);
         steps += u64::from(if success { n } else { env.max_steps() });
         returns += ret;
-        bar.set_message(format!("{:.0} % success", 100.0 * f64::from(successes) / f64::from(i + 1)));
+        bar.set_message(format!("{:.0} % success", 100.0 * f64::from(successes) / (done + 1) as f64));
         bar.inc(1);
     }
     bar.finish();
     let label = args.label.clone().unwrap_or_else(|| args.run_dir.file_name().map_or("run".into(), |n| n.to_string_lossy().into_owned()));
-    let e = f64::from(args.episodes.max(1));
-    let summary = Summary {
+    let part = Partial {
         label,
         task: cfg.world.task.clone(),
         policy: args.policy.clone(),
-        episodes: args.episodes,
+        episodes: mine.len() as u32,
         successes,
-        success_rate: f64::from(successes) / e,
-        mean_steps: steps as f64 / e,
-        mean_return: returns / e,
+        steps,
+        returns,
         weights_version: if random { 0 } else { acting.version },
         seed_base: args.seed_base,
     };
     let out = args.out.clone().unwrap_or_else(|| args.run_dir.join("eval"));
-    std::fs::create_dir_all(&out)?;
+    if args.shards > 1 {
+        let dir = out.join("shards");
+        std::fs::create_dir_all(&dir)?;
+        common::stats::write_json(&dir.join(shard_file(&part.label, args.shard, args.shards)), &part)?;
+        return Ok(());
+    }
+    finish(&out, part)
+}
+
+/// One process's counts, before the division into rates (so shards add up exactly).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Partial {
+    label: String,
+    task: String,
+    policy: String,
+    episodes: u32,
+    successes: u32,
+    /// Sum over episodes, a failure counting as max steps.
+    steps: u64,
+    returns: f64,
+    weights_version: u64,
+    seed_base: u64,
+}
+
+fn shard_file(label: &str, shard: u32, shards: u32) -> String {
+    format!("{label}.{shard}-of-{shards}.json")
+}
+
+fn finish(out: &Path, p: Partial) -> Result<()> {
+    let e = f64::from(p.episodes.max(1));
+    let summary = Summary {
+        label: p.label,
+        task: p.task,
+        policy: p.policy,
+        episodes: p.episodes,
+        successes: p.successes,
+        success_rate: f64::from(p.successes) / e,
+        mean_steps: p.steps as f64 / e,
+        mean_return: p.returns / e,
+        weights_version: p.weights_version,
+        seed_base: p.seed_base,
+    };
+    std::fs::create_dir_all(out)?;
     common::stats::write_json(&out.join(format!("{}.json", summary.label)), &summary)?;
     println!("{}", serde_json::to_string(&summary)?);
-    write_tables(&out)
+    write_tables(out)
+}
+
+/// `actor eval-merge`: the K shards of one evaluation → its summary and the tables. Every shard
+/// must be there and describe the same evaluation; the shard files are removed once merged.
+pub fn merge(args: &MergeArgs) -> Result<()> {
+    let dir = args.out.join("shards");
+    let mut total: Option<Partial> = None;
+    let mut files = Vec::new();
+    for i in 0..args.shards {
+        let f = dir.join(shard_file(&args.label, i, args.shards));
+        let p: Partial = common::stats::read_json(&f).with_context(|| format!("shard {i} of {}: cannot read {}", args.shards, f.display()))?;
+        files.push(f);
+        total = Some(match total {
+            None => p,
+            Some(t) => {
+                if (&t.task, &t.policy, t.weights_version, t.seed_base) != (&p.task, &p.policy, p.weights_version, p.seed_base) {
+                    bail!("shard {i} of {:?} is another evaluation (task, policy, weights or seeds differ)", args.label);
+                }
+                Partial { episodes: t.episodes + p.episodes, successes: t.successes + p.successes, steps: t.steps + p.steps, returns: t.returns + p.returns, ..t }
+            }
+        });
+    }
+    let total = total.context("--shards must be at least 1")?;
+    finish(&args.out, total)?;
+    for f in files {
+        std::fs::remove_file(&f).with_context(|| format!("cannot remove {}", f.display()))?;
+    }
+    Ok(())
 }
 
 fn updates_of(cfg: &Config) -> Option<u64> {

@@ -22,6 +22,7 @@ pub fn main() -> std::process::ExitCode {
     common::telemetry::init("actor", &cli.log);
     let result = match &cli.cmd {
         Some(cli::Cmd::Eval(args)) => eval::eval(args),
+        Some(cli::Cmd::EvalMerge(args)) => eval::merge(args),
         None => run(cli),
     };
     common::telemetry::exit_on_error(result)

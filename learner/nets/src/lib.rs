@@ -15,9 +15,11 @@ pub mod optim;
 pub mod parallel;
 pub mod returns;
 pub mod rssm;
+pub mod toy;
 pub mod weights;
 pub mod world_model;
 
 pub use agent::{Agent, Metrics, Policy, PolicyInput};
-pub use batch::{BatchSlices, Synthetic, TrainBatch};
+pub use batch::{BatchSlices, TrainBatch};
+pub use toy::{SquareWorld, Synthetic};
 pub use rssm::LatentState;

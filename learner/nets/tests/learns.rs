@@ -5,7 +5,7 @@
 mod common_setup;
 use common_setup::{config, init};
 use nets::agent::{Agent, Metrics};
-use nets::batch::{Synthetic, TrainBatch};
+use nets::{Synthetic, TrainBatch};
 use tch::{Device, Kind};
 
 const UPDATES: usize = 300;
