@@ -178,9 +178,13 @@ impl Actor {
         }
     }
 
-    /// a_t: the random prefill, then the learned policy once weights have arrived.
+    /// a_t: the random prefill, then the learned policy once weights have arrived. The prefill
+    /// counts this actor's earlier incarnations: a restarted actor (after a crash or `--resume`)
+    /// must not feed the replay another share of random steps.
     fn act(&mut self, map: &[u8], reward: f32, prev_action: u32) -> Result<u32> {
-        if !(self.acting.ready() && self.stats.env_steps >= self.prefill) {
+        let prefill = self.earlier_steps + self.stats.env_steps < self.prefill;
+        if prefill || !self.acting.ready() {
+            self.stats.prefill_steps += u64::from(prefill);
             return Ok(self.rng.random_range(0..self.env.num_actions()));
         }
         let map = if map.len() == MAP_BYTES { map } else { &[0u8; MAP_BYTES][..] };

@@ -22,8 +22,12 @@ pub struct ActorStats {
     /// Steps with a jump flag (a long-term tuple attached), and real long-term tuples sent.
     pub jump_steps: u64,
     pub long_tuples: u64,
-    /// Actions taken by the learned policy (the rest were the random prefill).
+    /// Actions taken by the learned policy; the rest were random: the actor's share of the
+    /// learner's prefill (`prefill_steps`, counted over all its incarnations, so a restarted
+    /// actor owes none) or steps before the first weights arrived.
     pub policy_steps: u64,
+    #[serde(default)]
+    pub prefill_steps: u64,
     /// The dynamic threshold P_thresh now, and how many P_jump values this incarnation restored
     /// from the actor's saved state (0 on a first start).
     pub jump_threshold: f64,

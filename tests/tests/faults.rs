@@ -86,6 +86,13 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     assert!(on_disk["episodes"].as_u64() > on_disk_before["episodes"].as_u64(), "the resumed run added episodes");
     assert!(ls.env_steps >= ls.replay_steps, "step counter {} < steps on disk {}", ls.env_steps, ls.replay_steps);
     assert!(!run.join("pids").exists());
+    // The resumed actors' earlier incarnations made their share of the random prefill: they act
+    // with the policy as soon as weights arrive, instead of feeding the replay random steps again.
+    for id in 0..2 {
+        let a: common::stats::ActorStats = read_json(&run.join(format!("stats/actor-{id}.json"))).unwrap();
+        assert_eq!(a.prefill_steps, 0, "actor {id} redid the prefill after the resume: {a:?}");
+        assert!(a.policy_steps > 0, "actor {id} never acted with the policy: {a:?}");
+    }
     let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(config.contains("entropy = 0.0004"), "the resumed run lost the first launch's --set:\n{config}");
 }
