@@ -4,8 +4,8 @@
 //! critic — turns reward into behaviour; the world-model losses alone (learns.rs) cannot show that.
 //! Two tasks: `Stay` (reward 1 on every step the square is near the centre; the test) and `Reach`
 //! (reward 1 once, on arriving there, and the episode ends: the shape of the built-in world's
-//! tasks; an experiment, `CONTROL_TASK=reach`). CONTROL_UPDATES, CONTROL_SET ("key=value,...") and
-//! CONTROL_VERBOSE=1 change and trace the run.
+//! tasks; an experiment, run with `--ignored`). CONTROL_UPDATES, CONTROL_SEED, CONTROL_SET
+//! ("key=value,...") and CONTROL_VERBOSE=1 change and trace the run.
 mod common_setup;
 use common::tuple::{MAP_BYTES, OBS_BYTES};
 use common_setup::{config, init};
@@ -241,13 +241,10 @@ fn agent_learns_to_act_in_a_toy_world() {
     assert!(sampled > random + 0.1 && sampled > 2.0 * random, "the trained policy ({sampled:.3}) does not beat the random one ({random:.3})");
 }
 
-/// The experiment of a one-off, terminal reward (`CONTROL_TASK=reach cargo test --release -p nets
-/// --test control -- --nocapture reach`); it only reports.
+/// The experiment of a one-off, terminal reward; it only reports (docs/world-model.md).
 #[test]
+#[ignore = "an experiment, 2-4 min: cargo test --release -p nets --test control -- --ignored --nocapture reach"]
 fn reach_experiment() {
-    if std::env::var("CONTROL_TASK").as_deref() != Ok("reach") {
-        return;
-    }
     init();
     let agent = train(Task::Reach, 600);
     let show = |name: &str, eps: &[Episode]| {
