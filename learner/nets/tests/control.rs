@@ -10,7 +10,7 @@ mod common_setup;
 use common::tuple::{MAP_BYTES, OBS_BYTES};
 use common_setup::{config, init};
 use nets::toy::Rng;
-use nets::{Agent, BatchSlices, LatentState, PolicyInput, SquareWorld, TrainBatch};
+use nets::{Agent, LatentState, PolicyInput, SquareWorld, Synthetic, TrainBatch};
 use tch::{Device, Kind};
 
 const EP_LEN: usize = 32;
@@ -144,28 +144,29 @@ fn sample(replay: &[Episode], b: usize, t: usize, rng: &mut Rng) -> TrainBatch {
             }
         }
     }
+    // No long-term pairs: the toy has no zoomed views.
     let zeros = vec![0.0f32; b * t];
-    let slices = BatchSlices {
+    Synthetic {
         b,
         t,
-        obs: &s.obs,
-        map: &s.map,
-        action: &s.action,
-        reward: &s.reward,
-        intrinsic: &s.intrinsic,
-        is_first: &is_first,
-        is_terminal: &s.terminal,
-        jump: &zeros,
-        long_idx: &[],
-        long_obs: &[],
-        long_map: &[],
-        long_reward: &[],
-        long_intrinsic: &[],
-        long_delta: &[],
-        long_g: &[],
-        long_calculated: &[],
-    };
-    TrainBatch::from_slices(&slices, Device::Cpu).unwrap()
+        obs: s.obs,
+        map: s.map,
+        action: s.action,
+        reward: s.reward,
+        intrinsic: s.intrinsic,
+        is_first,
+        is_terminal: s.terminal,
+        jump: zeros,
+        long_idx: vec![],
+        long_obs: vec![],
+        long_map: vec![],
+        long_reward: vec![],
+        long_intrinsic: vec![],
+        long_delta: vec![],
+        long_g: vec![],
+        long_calculated: vec![],
+    }
+    .to_batch(Device::Cpu)
 }
 
 /// Trains an agent on `task` in the closed loop; returns it with its training curve.
