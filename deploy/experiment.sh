@@ -7,7 +7,8 @@
 #                        [--preset cpu] [--episodes 50] [--policy greedy|sample] [--out runs/experiment-<time>]
 #
 # --policy: how the trained policies act in the evaluation (greedy = the paper's argmax).
-# Tables: <out>/eval/results.md (every run) and <out>/summary.md (mean ± sd over seeds).
+# Tables: <out>/eval/results.md (every run) and <out>/summary.md (mean ± sd over seeds); curves of
+# all runs of a task side by side: <out>/<task>-success.png and <out>/<task>-jump-frequency.png.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -22,11 +23,12 @@ while [ $# -gt 0 ]; do
     --episodes) EPISODES="$2"; shift 2 ;;
     --policy) POLICY="$2"; shift 2 ;;
     --out) OUT="$2"; shift 2 ;;
-    -h|--help) sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "experiment.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
 case "$POLICY" in greedy|sample) ;; *) echo "experiment.sh: --policy must be greedy or sample, not '$POLICY'" >&2; exit 2 ;; esac
+BIN="${LSI_BIN_DIR:-$ROOT/target/release}"
 mkdir -p "$OUT"
 echo "experiment: tasks [$TASKS], seeds [$SEEDS], $STEPS env steps each, $ACTORS actors, preset $PRESET, $POLICY evaluation → $OUT" >&2
 for task in $TASKS; do
@@ -45,6 +47,11 @@ for task in $TASKS; do
   done
   deploy/eval.sh --run-dir "$OUT/$task-ls-imagine-s${SEEDS%% *}" --episodes "$EPISODES" --policy random --label random \
     --out "$OUT/eval/$task" >&2
+  # The training curves of every run of the task in one figure each.
+  RUNS=()
+  for seed in $SEEDS; do for variant in ls-imagine dreamerv3; do RUNS+=(--run "$variant-s$seed=$OUT/$task-$variant-s$seed"); done; done
+  "$BIN/learner" compare "${RUNS[@]}" --title "$task: success rate (EMA over training episodes)" --out "$OUT/$task-success.png"
+  "$BIN/learner" compare "${RUNS[@]}" --metric episode/jump_frequency --title "$task: jump frequency" --out "$OUT/$task-jump-frequency.png"
 done
 python3 - "$OUT" <<'PY'
 import csv, pathlib, statistics, sys

@@ -14,7 +14,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-ACTORS=1 TASK=water PRESET=cpu STEPS=0 RUN_DIR="" PROFILE=release RESUME=0 ANNOTATOR=1 EXTRA=() ABLATE=()
+ACTORS=1 TASK=water PRESET=cpu STEPS="" RUN_DIR="" PROFILE=release RESUME=0 ANNOTATOR=1 EXTRA=() ABLATE=()
 TASK_GIVEN=0 PRESET_GIVEN=0
 usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
@@ -35,7 +35,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 [[ "$ACTORS" =~ ^[0-9]+$ && "$ACTORS" -ge 1 ]] || { echo "local.sh: --actors must be a whole number ≥ 1, not '$ACTORS'" >&2; exit 2; }
-[[ "$STEPS" =~ ^[0-9]+$ ]] || { echo "local.sh: --steps must be a whole number, not '$STEPS'" >&2; exit 2; }
+[[ -z "$STEPS" || "$STEPS" =~ ^[0-9]+$ ]] || { echo "local.sh: --steps must be a whole number, not '$STEPS'" >&2; exit 2; }
 if [ -z "$RUN_DIR" ]; then
   [ "$RESUME" = 1 ] && { echo "local.sh: --resume needs the --run-dir of the run to continue" >&2; exit 2; }
   RUN_DIR="runs/$TASK-$(date +%Y%m%d-%H%M%S)"
@@ -85,9 +85,12 @@ else
   ARGS=(--preset "$PRESET" --run-dir "$RUN_DIR" --prefix "$PREFIX" --set "actor.count=$ACTORS" --set "world.task=\"$TASK\"")
 fi
 [ "$ANNOTATOR" = 0 ] && ARGS+=(--set actor.use_annotator=false)
+# --steps is the run's budget (run.max_env_steps; each actor stops at its share of it). Without
+# it a new run takes the preset's and a resumed run its own (0 = until stopped).
+[ -n "$STEPS" ] && ARGS+=(--set "run.max_env_steps=$STEPS")
 for e in "${ABLATE[@]}" "${EXTRA[@]}"; do ARGS+=("$e"); done
 # Validate the config once, up front, so a typo is one clear line instead of N crashed actors.
-"$BIN/learner" "${ARGS[@]}" check-config >/dev/null
+BUDGET=$("$BIN/learner" "${ARGS[@]}" check-config | awk '/^\[/ { sec = $0; next } sec == "[run]" && $1 == "max_env_steps" { print $3 }')
 
 # The annotator's data and U-Net live in a cache shared by runs with the same settings: its name
 # holds a hash of everything that shapes the frames, labels and U-Net (Config::annotator_fingerprint),
@@ -113,8 +116,6 @@ if [ "$ANNOTATOR" = 1 ]; then
 fi
 
 declare -A PID RESTARTS
-per_actor_steps=0
-[ "$STEPS" -gt 0 ] && per_actor_steps=$(( (STEPS + ACTORS - 1) / ACTORS ))
 
 start() { # start NAME BINARY ARGS...
   local name=$1 bin=$2; shift 2
@@ -137,7 +138,7 @@ status_line() {
 }
 trap 'echo; echo "local: stopping…" >&2; stop_all; status_line >&2; echo "local: stopped; run dir $RUN_DIR" >&2; exit 0' INT TERM
 
-echo "local: run dir $RUN_DIR, $ACTORS actor(s), task $TASK, preset $PRESET" >&2
+echo "local: run dir $RUN_DIR, $ACTORS actor(s), task $TASK, preset $PRESET, budget $([ "${BUDGET:-0}" -gt 0 ] && echo "$BUDGET env steps" || echo "none (until stopped)")" >&2
 RESTARTS[annotator]=0
 [ "$ANNOTATOR" = 1 ] && start annotator annotator
 LEARNER_ARGS=()
@@ -149,7 +150,7 @@ TAIL=$!
 trap 'kill $TAIL 2>/dev/null || true' EXIT
 for ((k = 0; k < ACTORS; k++)); do
   RESTARTS[actor-$k]=0
-  start "actor-$k" actor --id "$k" --max-steps "$per_actor_steps"
+  start "actor-$k" actor --id "$k"
 done
 
 # A process that exited: 0 = done; otherwise restart it (actor, annotator) or stop (learner).
@@ -181,11 +182,11 @@ while true; do
     if [ "$rc" -eq 0 ]; then PID[$n]=done; continue; fi
     RESTARTS[$n]=$(( ${RESTARTS[$n]} + 1 ))
     echo "local: $n died (status $rc); restart #${RESTARTS[$n]}" >&2
-    start "$n" actor --id "$k" --max-steps "$per_actor_steps"
+    start "$n" actor --id "$k"
     running=$((running + 1))
   done
   if [ "$running" -eq 0 ]; then
-    echo "local: all actors finished their $per_actor_steps steps" >&2
+    echo "local: all actors finished their shares of the run's $BUDGET env steps" >&2
     stop_all
     status_line >&2
     exit 0

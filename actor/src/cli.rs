@@ -11,7 +11,8 @@ pub struct Cli {
     /// This actor's id (0-based); it seeds the actor's own worlds. Required to run an actor.
     #[arg(long)]
     pub id: Option<u32>,
-    /// Stop after this many env steps, counting the actor's earlier incarnations (0 = never).
+    /// Stop after this many env steps, counting the actor's earlier incarnations (0 = this
+    /// actor's share of `run.max_env_steps`, which 0 makes endless).
     #[arg(long, default_value_t = 0)]
     pub max_steps: u64,
     /// Where to write this actor's counters as JSON (default: <run dir>/stats/actor-<id>.json).

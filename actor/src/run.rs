@@ -85,12 +85,13 @@ impl Actor {
             let t = &shaping.state.threshold;
             tracing::info!(actor = id, earlier_steps, samples = t.stats.count, threshold = t.threshold(), "restored this actor's state");
         }
+        let max_steps = budget_share(cli.max_steps, cfg.run.max_env_steps, cfg.actor.count);
         let now = Instant::now();
         Ok(Self {
             use_maps: cfg.actor.use_annotator,
             cfg,
             id: id,
-            max_steps: cli.max_steps,
+            max_steps,
             services,
             sender,
             weights,
@@ -150,5 +151,22 @@ impl Actor {
         s.send_retries = tx.retries;
         s.jump_threshold = self.shaping.state.threshold.threshold();
         s.steps_per_sec = s.env_steps as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
+    }
+}
+
+/// An actor's env-step budget: `--max-steps` when given, else its share of the run's total
+/// (rounded up, so the actors together never fall short of it); 0 = no end.
+fn budget_share(given: u64, run_total: u64, actors: usize) -> u64 {
+    if given > 0 { given } else { run_total.div_ceil(actors.max(1) as u64) }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn budget_share_prefers_the_flag_then_splits_the_run_total() {
+        assert_eq!(super::budget_share(500, 30_000, 2), 500);
+        assert_eq!(super::budget_share(0, 30_000, 2), 15_000);
+        assert_eq!(super::budget_share(0, 30_001, 2), 15_001);
+        assert_eq!(super::budget_share(0, 0, 3), 0);
     }
 }

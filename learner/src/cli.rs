@@ -55,9 +55,32 @@ pub enum Cmd {
         #[arg(long)]
         run_dir: PathBuf,
     },
+    /// One curve of several runs in one PNG, each run its own colour (an experiment's runs side
+    /// by side).
+    Compare {
+        /// A run to draw, as LABEL=RUN_DIR; repeat for each run.
+        #[arg(long = "run", value_name = "LABEL=RUN_DIR", required = true, value_parser = parse_labelled)]
+        runs: Vec<(String, PathBuf)>,
+        /// The series, as KIND/NAME: `episode/…` from the episode writer (success, return,
+        /// jump_frequency, …), anything else from the training log (e.g. train/actor_entropy).
+        #[arg(long, default_value = "episode/success")]
+        metric: String,
+        #[arg(long, default_value = "Success rate (EMA over episodes)")]
+        title: String,
+        /// The PNG to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Load a directory of MCAP episodes into a replay and print its digest and size as JSON.
     Digest {
         /// Directory holding *.mcap episodes (e.g. <run dir>/episodes).
         dir: PathBuf,
     },
+}
+
+fn parse_labelled(s: &str) -> Result<(String, PathBuf), String> {
+    match s.split_once('=') {
+        Some((label, dir)) if !label.is_empty() && !dir.is_empty() => Ok((label.to_owned(), PathBuf::from(dir))),
+        _ => Err(format!("{s:?}: expected LABEL=RUN_DIR")),
+    }
 }

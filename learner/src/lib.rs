@@ -28,6 +28,7 @@ pub fn main() -> std::process::ExitCode {
         Some(Cmd::AnnotatorFingerprint) => cli.config.load().map(|c| println!("{}", c.annotator_fingerprint())).map_err(Into::into),
         Some(Cmd::Status { run_dir }) => status::print(&run_dir),
         Some(Cmd::Plots { run_dir }) => plots::redraw(&run_dir),
+        Some(Cmd::Compare { runs, metric, title, out }) => plots::compare(&runs, &metric, &title, &out),
         Some(Cmd::Probe { episodes }) => cli.config.load().map_err(Into::into).and_then(|c| probe::run(&c, episodes)),
         Some(Cmd::Strip { out }) => cli.config.load().map_err(Into::into).and_then(|c| {
             let out = out.unwrap_or_else(|| c.run.dir.join("plots").join("imagination.png"));

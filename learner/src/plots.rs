@@ -1,7 +1,8 @@
 //! The learner's curves as PNG files under <run dir>/plots, redrawn at every checkpoint.
 
-use common::metrics::{plot, Figure};
-use std::path::Path;
+use anyhow::{bail, Context};
+use common::metrics::{plot, plot_runs, Figure};
+use std::path::{Path, PathBuf};
 
 fn figure(title: &str, file: &str, names: &[&str]) -> Figure {
     kind_figure("train", title, file, names)
@@ -51,4 +52,24 @@ pub fn draw(run_dir: &Path) {
             tracing::warn!("could not draw the episode plots: {e:#}");
         }
     }
+}
+
+/// `learner compare`: one series of several runs in one PNG.
+pub fn compare(runs: &[(String, PathBuf)], metric: &str, title: &str, out: &Path) -> anyhow::Result<()> {
+    let Some((kind, name)) = metric.split_once('/') else {
+        bail!("--metric {metric:?}: expected KIND/NAME, e.g. episode/success");
+    };
+    let dirs: Vec<(String, PathBuf)> = runs
+        .iter()
+        .map(|(label, run)| {
+            let dir = if kind == "episode" { crate::writer::episode_metrics_dir(run) } else { run.join("metrics") };
+            (label.clone(), dir)
+        })
+        .collect();
+    let file = out.file_name().and_then(|f| f.to_str()).with_context(|| format!("--out {}: not a file name", out.display()))?;
+    let fig = kind_figure(kind, title, file, &[name]);
+    let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let written = plot_runs(&dirs, &fig, dir)?;
+    tracing::info!(file = %written.display(), runs = runs.len(), "comparison drawn");
+    Ok(())
 }

@@ -87,6 +87,15 @@ fn learner_plots_names_a_dir_without_metrics() {
 }
 
 #[test]
+fn learner_compare_names_the_run_without_the_metric() {
+    let run = Run::new("badcompare", 1);
+    let out = run.path().join("cmp.png").display().to_string();
+    let missing = format!("lost={}", run.path().join("no-such-run").display());
+    fails_with(&run, "learner", &["compare", "--run", &missing, "--out", &out], &["no-such-run", "metrics.jsonl"]);
+    fails_with(&run, "learner", &["compare", "--run", "nolabel", "--out", &out], &["LABEL=RUN_DIR"]);
+}
+
+#[test]
 fn local_sh_refuses_bad_flags() {
     for (args, needle) in [
         (vec!["--actors", "zero"], "--actors"),

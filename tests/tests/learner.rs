@@ -69,4 +69,12 @@ fn killed_learner_resumes_from_its_checkpoint() {
     run.stop("learner", T).unwrap();
     let png = image::open(run.path().join("plots/world_model.png")).expect("the learner draws its curves");
     assert_eq!((png.width(), png.height()), (1024, 640));
+    // The same run twice under two labels: `learner compare` reads a run dir's training log.
+    let dir = run.path().display().to_string();
+    let cmp = run.path().join("compare.png");
+    let out = run
+        .output("learner", &["compare", "--run", &format!("a={dir}"), "--run", &format!("b={dir}"), "--metric", "train/image_loss", "--out", &cmp.display().to_string()])
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(image::open(&cmp).expect("learner compare writes its PNG").width(), 1024);
 }

@@ -27,10 +27,12 @@ fn local_sh_runs_four_actors_with_the_annotator_and_restarts_a_killed_one() {
     let log = std::fs::File::create(tmp.path().join("local.log")).unwrap();
     let bin_dir = bin("actor").parent().unwrap().to_path_buf();
     let child = Command::new(workspace_root().join("deploy/local.sh"))
-        .args(["--actors", "4", "--preset", "tiny", "--task", "log", "--steps", "2400", "--run-dir"])
+        .args(["--actors", "4", "--preset", "tiny", "--task", "log", "--run-dir"])
         .arg(&run)
+        // The budget from the config rather than --steps (the cpu preset's default budget works so).
+        .args(["--", "--set", "run.max_env_steps=2400"])
         // Enough frames that the tiny U-Net's maps have peaks to zoom into.
-        .args(["--", "--set", "annotator.frames_per_task=400", "--set", "annotator.epochs=10"])
+        .args(["--set", "annotator.frames_per_task=400", "--set", "annotator.epochs=10"])
         .args(["--set", "world.max_steps=100", "--set", "actor.extend_past_done=true"])
         .env("LSI_BIN_DIR", &bin_dir)
         .env("LSI_ANNOTATOR_CACHE", tmp.path().join("cache"))
@@ -55,6 +57,7 @@ fn local_sh_runs_four_actors_with_the_annotator_and_restarts_a_killed_one() {
     let text = local_log();
     assert!(status.success(), "local.sh failed: {status}\n{text}");
     assert!(text.contains("actor-1 died") && text.contains("restart #1"), "{text}");
+    assert!(text.contains("budget 2400 env steps") && text.contains("finished their shares of the run's 2400 env steps"), "{text}");
     assert!(!run.join("pids").exists(), "local.sh left its pid files (processes?) behind");
 
     let ls: LearnerStats = read_json(&run.join("stats/learner.json")).unwrap();

@@ -5,7 +5,7 @@
 mod plot;
 mod tfevents;
 
-pub use plot::{plot, Figure, FIGURE_SIZE};
+pub use plot::{plot, plot_runs, Figure, FIGURE_SIZE};
 
 use anyhow::{bail, Context, Result};
 use std::fs::{File, OpenOptions};

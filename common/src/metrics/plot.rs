@@ -43,22 +43,9 @@ fn register_font() -> Result<()> {
 pub fn plot(metrics_dir: &Path, out_dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>> {
     register_font()?;
     for f in figures {
-        if let Some(a) = f.ema {
-            if !(0.0..1.0).contains(&a) {
-                bail!("figure {:?}: ema weight {a} is outside [0, 1)", f.title);
-            }
-        }
-        if f.file.is_empty() || f.file.contains(['/', '\\']) {
-            bail!(
-                "figure {:?}: file {:?} must be a plain file name",
-                f.title,
-                f.file
-            );
-        }
+        check(f)?;
     }
-    let path = metrics_dir.join(JSONL_NAME);
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let (path, text) = read_jsonl(metrics_dir)?;
     let wanted: Vec<&(String, String)> = figures.iter().flat_map(|f| &f.series).collect();
     let data = collect(&text, &wanted);
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
@@ -82,6 +69,52 @@ pub fn plot(metrics_dir: &Path, out_dir: &Path, figures: &[Figure]) -> Result<Ve
         written.push(out);
     }
     Ok(written)
+}
+
+/// The same series from several runs in one figure, one colour per run, for an experiment's
+/// runs side by side: `runs` are `(label, metrics_dir)`, `fig.series` holds the one series drawn.
+/// A run that lacks the series is an error naming it: a comparison silently missing a run would
+/// mislead.
+pub fn plot_runs(runs: &[(String, PathBuf)], fig: &Figure, out_dir: &Path) -> Result<PathBuf> {
+    register_font()?;
+    check(fig)?;
+    let [key] = fig.series.as_slice() else {
+        bail!("figure {:?}: a comparison of runs draws one series, not {}", fig.title, fig.series.len());
+    };
+    if runs.is_empty() {
+        bail!("figure {:?}: no runs to compare", fig.title);
+    }
+    let mut series = Vec::with_capacity(runs.len());
+    for (label, dir) in runs {
+        let (path, text) = read_jsonl(dir)?;
+        let points = collect(&text, &[key]).get(key).map(to_points).unwrap_or_default();
+        if points.is_empty() {
+            bail!("run {label:?}: {} holds no {}/{} values", path.display(), key.0, key.1);
+        }
+        series.push((label.clone(), points));
+    }
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let out = out_dir.join(&fig.file);
+    draw(fig, &series, &out).with_context(|| format!("drawing {}", out.display()))?;
+    Ok(out)
+}
+
+fn check(f: &Figure) -> Result<()> {
+    if let Some(a) = f.ema {
+        if !(0.0..1.0).contains(&a) {
+            bail!("figure {:?}: ema weight {a} is outside [0, 1)", f.title);
+        }
+    }
+    if f.file.is_empty() || f.file.contains(['/', '\\']) {
+        bail!("figure {:?}: file {:?} must be a plain file name", f.title, f.file);
+    }
+    Ok(())
+}
+
+fn read_jsonl(metrics_dir: &Path) -> Result<(PathBuf, String)> {
+    let path = metrics_dir.join(JSONL_NAME);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    Ok((path, text))
 }
 
 type Series = BTreeMap<u64, f64>;
@@ -356,5 +389,33 @@ mod tests {
         assert_eq!(compact(1_500_000.0), "1.5M");
         assert_eq!(compact(20_000.0), "20k");
         assert_eq!(compact(999.0), "999");
+    }
+
+    #[test]
+    fn metrics_plot_runs_one_colour_per_run_and_a_missing_series_names_the_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut runs = Vec::new();
+        for (i, rate) in [0.2, 0.8].into_iter().enumerate() {
+            let d = dir.path().join(format!("run{i}"));
+            let mut log = MetricsLog::open(&d).unwrap();
+            for step in 0..60u64 {
+                log.log("episode", step * 500, &[("success", f64::from(u8::from((step as f64 * rate).fract() < rate)))]).unwrap();
+            }
+            log.flush().unwrap();
+            runs.push((format!("run {i}"), d));
+        }
+        let fig = Figure { title: "Success".into(), file: "success.png".into(), series: vec![("episode".into(), "success".into())], ema: Some(0.8) };
+        let out = plot_runs(&runs, &fig, &dir.path().join("cmp")).unwrap();
+        let img = image::open(&out).unwrap().to_rgb8();
+        for c in &COLORS[..2] {
+            let n = img.pixels().filter(|px| px.0 == [c.0, c.1, c.2]).count();
+            assert!(n > 100, "colour {c:?} (one run) has only {n} pixels");
+        }
+        let other = Figure { series: vec![("episode".into(), "return".into())], ..fig.clone() };
+        let e = plot_runs(&runs, &other, dir.path()).unwrap_err().to_string();
+        assert!(e.contains("run 0") && e.contains("episode/return"), "{e}");
+        let two = Figure { series: vec![("episode".into(), "success".into()); 2], ..fig };
+        assert!(plot_runs(&runs, &two, dir.path()).is_err());
+        assert!(plot_runs(&[], &other, dir.path()).is_err());
     }
 }
