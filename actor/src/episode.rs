@@ -30,6 +30,7 @@ impl Actor {
         let stop = self.steps()?;
         if matches!(stop, Stop::Done) {
             self.stats.episodes += 1;
+            self.log_episode()?;
         }
         Ok(())
     }

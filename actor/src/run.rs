@@ -7,6 +7,7 @@ use crate::policy::Acting;
 use crate::shaping::{MapSource, Shaping};
 use anyhow::{Context, Result};
 use common::config::Config;
+use common::metrics::{actor_metrics_dir, MetricsLog};
 use common::service::{Services, TupleSender, WeightsSubscriber};
 use common::shutdown::Shutdown;
 use common::stats::{write_json, ActorStats};
@@ -40,6 +41,9 @@ pub(crate) struct Actor {
     pub earlier_steps: u64,
     pub stats_file: PathBuf,
     pub shutdown: Shutdown,
+    /// Per-episode values for the learner's curves, opened at the first finished episode so an
+    /// actor with none leaves no empty log behind.
+    metrics: Option<MetricsLog>,
     started: Instant,
     last_stats: Instant,
     last_log: Instant,
@@ -105,6 +109,7 @@ impl Actor {
             earlier_steps,
             stats_file,
             shutdown,
+            metrics: None,
             started: now,
             last_stats: now,
             last_log: now,
@@ -113,6 +118,18 @@ impl Actor {
 
     pub fn budget_spent(&self) -> bool {
         self.max_steps > 0 && self.earlier_steps + self.stats.env_steps >= self.max_steps
+    }
+
+    /// One record per finished episode, against this actor's env steps over all its incarnations.
+    pub fn log_episode(&mut self) -> Result<()> {
+        let dir = actor_metrics_dir(&self.cfg.run.dir, self.id);
+        let log = match &mut self.metrics {
+            Some(log) => log,
+            None => self.metrics.insert(MetricsLog::open(&dir)?),
+        };
+        let t = &self.shaping.state.threshold;
+        log.log("actor", self.earlier_steps + self.stats.env_steps, &[("jump_threshold", t.threshold()), ("threshold_samples", t.stats.count as f64)])?;
+        log.flush().with_context(|| format!("cannot write the metrics in {}", dir.display()))
     }
 
     fn save_state(&mut self) -> Result<()> {

@@ -52,6 +52,30 @@ pub fn draw(run_dir: &Path) {
             tracing::warn!("could not draw the episode plots: {e:#}");
         }
     }
+    // Each actor's P_thresh against its own env steps (the actors write these, one dir each).
+    let actors = actor_dirs(run_dir);
+    if !actors.is_empty() {
+        let fig = kind_figure("actor", "Jump threshold P_thresh per actor (x: the actor's env steps)", "jump_threshold.png", &["jump_threshold"]);
+        if let Err(e) = plot_runs(&actors, &Figure { ema: None, ..fig }, &run_dir.join("plots")) {
+            tracing::warn!("could not draw the jump thresholds: {e:#}");
+        }
+    }
+}
+
+/// `(actor-K, its metrics dir)` for every actor that has logged an episode, in id order.
+fn actor_dirs(run_dir: &Path) -> Vec<(String, PathBuf)> {
+    let Ok(entries) = std::fs::read_dir(common::metrics::actors_metrics_dir(run_dir)) else {
+        return Vec::new();
+    };
+    let mut dirs: Vec<(u32, PathBuf)> = entries
+        .filter_map(|e| {
+            let e = e.ok()?;
+            let id = e.file_name().to_str()?.strip_prefix("actor-")?.parse().ok()?;
+            e.path().join(common::metrics::JSONL_NAME).is_file().then(|| (id, e.path()))
+        })
+        .collect();
+    dirs.sort();
+    dirs.into_iter().map(|(id, p)| (format!("actor-{id}"), p)).collect()
 }
 
 /// `learner compare`: one series of several runs in one PNG.

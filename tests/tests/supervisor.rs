@@ -77,4 +77,12 @@ fn local_sh_runs_four_actors_with_the_annotator_and_restarts_a_killed_one() {
     let extended: u64 = (0..4).map(|a| read_json::<ActorStats>(&run.join(format!("stats/actor-{a}.json"))).unwrap().extended_steps).sum();
     assert!(extended > 0, "no actor kept acting past done");
     assert_eq!(ls.bad_messages, 0);
+    // Every actor logged its P_thresh per episode, and the learner drew them at its last checkpoint.
+    for actor in 0..4 {
+        let f = common::metrics::actor_metrics_dir(&run, actor).join(common::metrics::JSONL_NAME);
+        let text = std::fs::read_to_string(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        assert!(text.lines().filter(|l| l.contains("\"jump_threshold\"")).count() >= 2, "actor {actor}: {text}");
+    }
+    let png = image::open(run.join("plots/jump_threshold.png")).expect("the learner draws the actors' thresholds");
+    assert_eq!(png.width(), common::metrics::FIGURE_SIZE.0);
 }

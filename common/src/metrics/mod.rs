@@ -16,6 +16,17 @@ use tfevents::EventWriter;
 
 pub const JSONL_NAME: &str = "metrics.jsonl";
 
+/// Where actor K logs its per-episode values (its jump threshold P_thresh, ...): one directory per
+/// actor, which every incarnation of the actor appends to.
+pub fn actor_metrics_dir(run_dir: &Path, actor: u32) -> PathBuf {
+    actors_metrics_dir(run_dir).join(format!("actor-{actor}"))
+}
+
+/// The parent of every actor's metrics directory.
+pub fn actors_metrics_dir(run_dir: &Path) -> PathBuf {
+    run_dir.join("metrics").join("actors")
+}
+
 /// Keys every record has; a value with one of these names would make a duplicate JSON key.
 const RESERVED: [&str; 3] = ["step", "time", "kind"];
 
