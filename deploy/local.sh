@@ -46,12 +46,14 @@ fi
 # A resumed run continues with the settings it was started with (its config.toml, where every
 # --set of the first launch is written), not with today's preset: only what is passed again
 # (-- --set ...) changes. Its task and preset are its own; naming others is refused.
+# toml_value SECTION KEY < TOML: the first value of KEY in SECTION ("" = the top level), quotes
+# removed. It reads all its input, so a writer piping into it never meets a closed pipe.
+toml_value() { awk -v want="$1" -v key="$2" '/^\[/ { sec = substr($0, 2, length($0) - 2); next }
+  !done && sec == want && $1 == key && $2 == "=" { gsub(/"/, "", $3); print $3; done = 1 }'; }
 SAVED=""
 if [ "$RESUME" = 1 ] && [ -f "$RUN_DIR/config.toml" ]; then
   SAVED="$RUN_DIR/config.toml"
-  # saved SECTION KEY: a string value of config.toml ("" = the top level, before any section).
-  saved() { awk -v want="$1" -v key="$2" '/^\[/ { sec = substr($0, 2, length($0) - 2); next }
-    sec == want && $1 == key && $2 == "=" { gsub(/"/, "", $3); print $3; exit }' "$SAVED"; }
+  saved() { toml_value "$1" "$2" <"$SAVED"; }
   same() { # same NAME SAVED_VALUE GIVEN_VALUE WAS_GIVEN
     if [ "$4" = 1 ] && [ "$2" != "$3" ]; then
       echo "local.sh: --resume: $RUN_DIR was run with $1 $2, not $3; drop --$1 or start a new run" >&2; exit 2
@@ -90,7 +92,7 @@ fi
 [ -n "$STEPS" ] && ARGS+=(--set "run.max_env_steps=$STEPS")
 for e in "${ABLATE[@]}" "${EXTRA[@]}"; do ARGS+=("$e"); done
 # Validate the config once, up front, so a typo is one clear line instead of N crashed actors.
-BUDGET=$("$BIN/learner" "${ARGS[@]}" check-config | awk '/^\[/ { sec = $0; next } sec == "[run]" && $1 == "max_env_steps" { print $3 }')
+BUDGET=$("$BIN/learner" "${ARGS[@]}" check-config | toml_value run max_env_steps)
 
 # The annotator's data and U-Net live in a cache shared by runs with the same settings: its name
 # holds a hash of everything that shapes the frames, labels and U-Net (Config::annotator_fingerprint),
