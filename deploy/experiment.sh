@@ -7,6 +7,7 @@
 #                        [--preset cpu] [--episodes 50] [--policy greedy|sample] [--out runs/experiment-<time>]
 #
 # --policy: how the trained policies act in the evaluation (greedy = the paper's argmax).
+# Run again with the same --out, it skips what is evaluated and continues a run left unfinished.
 # Tables: <out>/eval/results.md (every run) and <out>/summary.md (mean ± sd over seeds); curves of
 # all runs of a task side by side: <out>/<task>-success.png and <out>/<task>-jump-frequency.png.
 set -euo pipefail
@@ -23,7 +24,7 @@ while [ $# -gt 0 ]; do
     --episodes) EPISODES="$2"; shift 2 ;;
     --policy) POLICY="$2"; shift 2 ;;
     --out) OUT="$2"; shift 2 ;;
-    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "experiment.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -37,9 +38,15 @@ for task in $TASKS; do
       run="$OUT/$task-$variant-s$seed"
       flags=(); [ "$variant" = dreamerv3 ] && flags=(--no-long-term)
       if [ ! -f "$run/eval.done" ]; then
-        echo "experiment: $task $variant seed $seed" >&2
+        # A run that an earlier invocation left unfinished is continued to its budget.
+        if [ -f "$run/checkpoint/state.json" ] || compgen -G "$run/episodes/*.mcap" >/dev/null; then
+          flags+=(--resume)
+          echo "experiment: $task $variant seed $seed (continuing $run)" >&2
+        else
+          echo "experiment: $task $variant seed $seed" >&2
+        fi
         deploy/local.sh --actors "$ACTORS" --task "$task" --preset "$PRESET" --steps "$STEPS" --run-dir "$run" "${flags[@]}" \
-          -- --set "run.seed=$seed" >"$OUT/$task-$variant-s$seed.log" 2>&1
+          -- --set "run.seed=$seed" >>"$OUT/$task-$variant-s$seed.log" 2>&1
         deploy/eval.sh --run-dir "$run" --episodes "$EPISODES" --policy "$POLICY" --label "$variant-s$seed" --out "$OUT/eval/$task" >&2
         touch "$run/eval.done"
       fi

@@ -43,6 +43,11 @@ fi
 if [ "$RESUME" = 1 ] && [ ! -d "$RUN_DIR/checkpoint" ] && [ ! -d "$RUN_DIR/episodes" ]; then
   echo "local.sh: --resume: $RUN_DIR holds no checkpoint or episodes to continue from" >&2; exit 2
 fi
+# A new run in the dir of an earlier one would write its episodes beside the earlier run's and
+# replace its checkpoint.
+if [ "$RESUME" = 0 ] && { [ -f "$RUN_DIR/checkpoint/state.json" ] || compgen -G "$RUN_DIR/episodes/*.mcap" >/dev/null; }; then
+  echo "local.sh: $RUN_DIR already holds a run (a checkpoint or episodes); pass --resume to continue it, or choose another --run-dir" >&2; exit 2
+fi
 # A resumed run continues with the settings it was started with (its config.toml, where every
 # --set of the first launch is written), not with today's preset: only what is passed again
 # (-- --set ...) changes. Its task and preset are its own; naming others is refused.

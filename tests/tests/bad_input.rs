@@ -95,6 +95,16 @@ fn learner_compare_names_the_run_without_the_metric() {
     fails_with(&run, "learner", &["compare", "--run", "nolabel", "--out", &out], &["LABEL=RUN_DIR"]);
 }
 
+/// `deploy/local.sh ARGS` with no binaries to start: its exit code and stderr.
+fn local_sh(args: &[&std::ffi::OsStr]) -> (Option<i32>, String) {
+    let out = Command::new(workspace_root().join("deploy/local.sh")).args(args).env("LSI_BIN_DIR", "/nonexistent").output().unwrap();
+    (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn os<'a>(args: &[&'a str]) -> Vec<&'a std::ffi::OsStr> {
+    args.iter().map(|a| std::ffi::OsStr::new(*a)).collect()
+}
+
 #[test]
 fn local_sh_refuses_bad_flags() {
     for (args, needle) in [
@@ -102,11 +112,33 @@ fn local_sh_refuses_bad_flags() {
         (vec!["--resume"], "--resume"),
         (vec!["--bogus"], "--bogus"),
     ] {
-        let out = Command::new(workspace_root().join("deploy/local.sh")).args(&args).env("LSI_BIN_DIR", "/nonexistent").output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        let (code, err) = local_sh(&os(&args));
+        assert_eq!(code, Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
     }
+}
+
+#[test]
+fn local_sh_refuses_to_start_a_new_run_over_an_earlier_one() {
+    // What a stopped run leaves: a checkpoint, or episodes written before its first checkpoint.
+    let tmp = tempfile::tempdir().unwrap();
+    let with_checkpoint = tmp.path().join("a");
+    std::fs::create_dir_all(with_checkpoint.join("checkpoint")).unwrap();
+    std::fs::write(with_checkpoint.join("checkpoint/state.json"), "{}").unwrap();
+    let with_episodes = tmp.path().join("b");
+    std::fs::create_dir_all(with_episodes.join("episodes")).unwrap();
+    std::fs::write(with_episodes.join("episodes/a000-e1-00010.mcap"), b"").unwrap();
+    for run in [&with_checkpoint, &with_episodes] {
+        let (code, err) = local_sh(&["--run-dir".as_ref(), run.as_os_str()]);
+        assert_eq!(code, Some(2), "{}: {err}", run.display());
+        assert!(err.contains("already holds a run") && err.contains("--resume"), "{}: {err}", run.display());
+    }
+    // A dir with neither (an annotator pipeline stopped early) gets past the check: local.sh goes
+    // on to start the binaries, which are not there.
+    let fresh = tmp.path().join("c");
+    std::fs::create_dir_all(fresh.join("episodes")).unwrap();
+    let (_, err) = local_sh(&["--run-dir".as_ref(), fresh.as_os_str()]);
+    assert!(!err.contains("already holds a run") && err.contains("/nonexistent/"), "{err}");
 }
 
 #[test]
@@ -116,16 +148,12 @@ fn local_sh_resume_refuses_another_task() {
     let run = tmp.path().join("run");
     std::fs::create_dir_all(run.join("checkpoint")).unwrap();
     std::fs::write(run.join("config.toml"), "preset = \"cpu\"\n\n[run]\nseed = 0\n\n[world]\ntask = \"wool\"\n").unwrap();
-    for (args, needle) in [(vec!["--task", "log"], "task wool, not log"), (vec!["--preset", "tiny"], "preset cpu, not tiny")] {
-        let out = Command::new(workspace_root().join("deploy/local.sh"))
-            .args(["--resume", "--run-dir"])
-            .arg(&run)
-            .args(&args)
-            .env("LSI_BIN_DIR", "/nonexistent")
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    for (args, needle) in [(["--task", "log"], "task wool, not log"), (["--preset", "tiny"], "preset cpu, not tiny")] {
+        let mut all = os(&["--resume", "--run-dir"]);
+        all.push(run.as_os_str());
+        all.extend(os(&args));
+        let (code, err) = local_sh(&all);
+        assert_eq!(code, Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
