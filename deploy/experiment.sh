@@ -38,14 +38,9 @@ for task in $TASKS; do
       run="$OUT/$task-$variant-s$seed"
       flags=(); [ "$variant" = dreamerv3 ] && flags=(--no-long-term)
       if [ ! -f "$run/eval.done" ]; then
-        # A run that an earlier invocation left unfinished is continued to its budget.
-        if [ -f "$run/checkpoint/state.json" ] || compgen -G "$run/episodes/*.mcap" >/dev/null; then
-          flags+=(--resume)
-          echo "experiment: $task $variant seed $seed (continuing $run)" >&2
-        else
-          echo "experiment: $task $variant seed $seed" >&2
-        fi
-        deploy/local.sh --actors "$ACTORS" --task "$task" --preset "$PRESET" --steps "$STEPS" --run-dir "$run" "${flags[@]}" \
+        echo "experiment: $task $variant seed $seed" >&2
+        # --continue: a run that an earlier invocation left unfinished goes on to its budget.
+        deploy/local.sh --actors "$ACTORS" --task "$task" --preset "$PRESET" --steps "$STEPS" --run-dir "$run" --continue "${flags[@]}" \
           -- --set "run.seed=$seed" >>"$OUT/$task-$variant-s$seed.log" 2>&1
         deploy/eval.sh --run-dir "$run" --episodes "$EPISODES" --policy "$POLICY" --label "$variant-s$seed" --out "$OUT/eval/$task" >&2
         touch "$run/eval.done"

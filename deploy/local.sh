@@ -5,18 +5,19 @@
 # everything on Ctrl-C/SIGTERM (or when the learner fails) and prints a status line.
 #
 #   deploy/local.sh --actors N [--task water|log|sand|wool|iron] [--preset cpu|paper|tiny]
-#                   [--steps TOTAL_ENV_STEPS] [--run-dir DIR] [--resume] [--no-long-term]
+#                   [--steps TOTAL_ENV_STEPS] [--run-dir DIR] [--resume | --continue] [--no-long-term]
 #                   [--no-intrinsic] [--no-annotator] [--debug] [-- extra --set k=v ...]
 #
+# --continue: --resume if DIR already holds a run, else start one there (for scripts).
 # LSI_BIN_DIR=DIR uses binaries already built there (tests); LSI_ANNOTATOR_CACHE=DIR moves the
 # U-Net cache (default runs/.annotator).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-ACTORS=1 TASK=water PRESET=cpu STEPS="" RUN_DIR="" PROFILE=release RESUME=0 ANNOTATOR=1 EXTRA=() ABLATE=()
+ACTORS=1 TASK=water PRESET=cpu STEPS="" RUN_DIR="" PROFILE=release RESUME=0 CONTINUE=0 ANNOTATOR=1 EXTRA=() ABLATE=()
 TASK_GIVEN=0 PRESET_GIVEN=0
-usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --actors) ACTORS="${2:?--actors needs a number}"; shift 2 ;;
@@ -25,6 +26,7 @@ while [ $# -gt 0 ]; do
     --steps) STEPS="${2:?--steps needs a number}"; shift 2 ;;
     --run-dir) RUN_DIR="${2:?--run-dir needs a path}"; shift 2 ;;
     --resume) RESUME=1; shift ;;
+    --continue) CONTINUE=1; shift ;;
     --no-long-term) ABLATE+=(--set model.no_long_term=true); shift ;;
     --no-intrinsic) ABLATE+=(--set behaviour.no_intrinsic=true); shift ;;
     --no-annotator) ANNOTATOR=0; shift ;;
@@ -37,15 +39,21 @@ done
 [[ "$ACTORS" =~ ^[0-9]+$ && "$ACTORS" -ge 1 ]] || { echo "local.sh: --actors must be a whole number ≥ 1, not '$ACTORS'" >&2; exit 2; }
 [[ -z "$STEPS" || "$STEPS" =~ ^[0-9]+$ ]] || { echo "local.sh: --steps must be a whole number, not '$STEPS'" >&2; exit 2; }
 if [ -z "$RUN_DIR" ]; then
-  [ "$RESUME" = 1 ] && { echo "local.sh: --resume needs the --run-dir of the run to continue" >&2; exit 2; }
+  [ "$RESUME$CONTINUE" != 00 ] && { echo "local.sh: --resume and --continue need the --run-dir of the run to continue" >&2; exit 2; }
   RUN_DIR="runs/$TASK-$(date +%Y%m%d-%H%M%S)"
+fi
+# What a run leaves in its dir once it has trained or written an episode.
+holds_run() { [ -f "$RUN_DIR/checkpoint/state.json" ] || compgen -G "$RUN_DIR/episodes/*.mcap" >/dev/null; }
+if [ "$CONTINUE" = 1 ] && holds_run; then
+  RESUME=1
+  echo "local: --continue: continuing the run in $RUN_DIR" >&2
 fi
 if [ "$RESUME" = 1 ] && [ ! -d "$RUN_DIR/checkpoint" ] && [ ! -d "$RUN_DIR/episodes" ]; then
   echo "local.sh: --resume: $RUN_DIR holds no checkpoint or episodes to continue from" >&2; exit 2
 fi
 # A new run in the dir of an earlier one would write its episodes beside the earlier run's and
 # replace its checkpoint.
-if [ "$RESUME" = 0 ] && { [ -f "$RUN_DIR/checkpoint/state.json" ] || compgen -G "$RUN_DIR/episodes/*.mcap" >/dev/null; }; then
+if [ "$RESUME" = 0 ] && holds_run; then
   echo "local.sh: $RUN_DIR already holds a run (a checkpoint or episodes); pass --resume to continue it, or choose another --run-dir" >&2; exit 2
 fi
 # A resumed run continues with the settings it was started with (its config.toml, where every

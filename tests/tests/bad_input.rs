@@ -110,6 +110,7 @@ fn local_sh_refuses_bad_flags() {
     for (args, needle) in [
         (vec!["--actors", "zero"], "--actors"),
         (vec!["--resume"], "--resume"),
+        (vec!["--continue"], "--continue"),
         (vec!["--bogus"], "--bogus"),
     ] {
         let (code, err) = local_sh(&os(&args));
@@ -132,6 +133,9 @@ fn local_sh_refuses_to_start_a_new_run_over_an_earlier_one() {
         let (code, err) = local_sh(&["--run-dir".as_ref(), run.as_os_str()]);
         assert_eq!(code, Some(2), "{}: {err}", run.display());
         assert!(err.contains("already holds a run") && err.contains("--resume"), "{}: {err}", run.display());
+        // --continue (experiment.sh's) resumes it instead and goes on to start the binaries.
+        let (_, err) = local_sh(&["--continue".as_ref(), "--run-dir".as_ref(), run.as_os_str()]);
+        assert!(err.contains("continuing the run") && err.contains("/nonexistent/"), "{}: {err}", run.display());
     }
     // A dir with neither (an annotator pipeline stopped early) gets past the check: local.sh goes
     // on to start the binaries, which are not there.
