@@ -97,8 +97,14 @@ fn learner_compare_names_the_run_without_the_metric() {
 
 /// `deploy/local.sh ARGS` with no binaries to start: its exit code and stderr.
 fn local_sh(args: &[&std::ffi::OsStr]) -> (Option<i32>, String) {
-    let out = Command::new(workspace_root().join("deploy/local.sh")).args(args).env("LSI_BIN_DIR", "/nonexistent").output().unwrap();
-    (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    let (code, _, err) = deploy_script("local.sh", args);
+    (code, err)
+}
+
+/// `deploy/SCRIPT ARGS` with no binaries to start: its exit code, stdout and stderr.
+fn deploy_script(script: &str, args: &[&std::ffi::OsStr]) -> (Option<i32>, String, String) {
+    let out = Command::new(workspace_root().join("deploy").join(script)).args(args).env("LSI_BIN_DIR", "/nonexistent").output().unwrap();
+    (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
 fn os<'a>(args: &[&'a str]) -> Vec<&'a std::ffi::OsStr> {
@@ -160,4 +166,39 @@ fn local_sh_resume_refuses_another_task() {
         assert_eq!(code, Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
     }
+}
+
+#[test]
+fn cpu_share_sh_names_bad_input_and_measures_a_run_s_processes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    for (args, needle) in [
+        (os(&["--seconds", "1"]), "--run-dir is required".to_owned()),
+        (vec![std::ffi::OsStr::new("--run-dir"), run.as_os_str()], format!("{}/logs/learner.log not found", run.display())),
+        (vec![std::ffi::OsStr::new("--run-dir"), run.as_os_str(), "--seconds".as_ref(), "0".as_ref()], "--seconds must be".to_owned()),
+        (os(&["--bogus"]), "--bogus".to_owned()),
+    ] {
+        let (code, _, err) = deploy_script("cpu-share.sh", &args);
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(err.contains(&needle), "{args:?}: {err}");
+    }
+    std::fs::create_dir_all(run.join("logs")).unwrap();
+    std::fs::write(run.join("logs/learner.log"), "x INFO tuples received\n").unwrap();
+    let (code, _, err) = deploy_script("cpu-share.sh", &[std::ffi::OsStr::new("--run-dir"), run.as_os_str()]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("has not trained yet"), "{err}");
+    // A busy process started with the run dir, as the run's processes are: it is found and its CPU counted.
+    std::fs::write(run.join("logs/learner.log"), "2026-12-18T00:00:00Z  INFO trained updates=5 env_steps=80 model_loss=\"1\"\n").unwrap();
+    let mut busy = Command::new("python3").args(["-c", "while True: pass", "--run-dir"]).arg(&run).spawn().unwrap();
+    let (code, out, err) = deploy_script("cpu-share.sh", &[std::ffi::OsStr::new("--run-dir"), run.as_os_str(), "--seconds".as_ref(), "2".as_ref()]);
+    busy.kill().unwrap();
+    busy.wait().unwrap();
+    assert_eq!(code, Some(0), "{err}");
+    // One row for it (named after its program, which a python3 shim may rename), then the total.
+    let rows: Vec<&str> = out.lines().skip(3).collect();
+    assert!(rows.len() == 2 && rows[1].starts_with("| all |"), "{out}");
+    let row = rows[0];
+    let cpu: f64 = row.split('|').nth(2).unwrap().trim().parse().unwrap();
+    assert!(cpu > 0.05 && cpu < 2.5, "busy process measured at {cpu} CPU s in 2 s: {out}");
+    assert!(out.starts_with("window ") && out.contains(" s: 0 updates"), "{out}");
 }
