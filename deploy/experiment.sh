@@ -40,8 +40,14 @@ for task in $TASKS; do
       if [ ! -f "$run/eval.done" ]; then
         echo "experiment: $task $variant seed $seed" >&2
         # --continue: a run that an earlier invocation left unfinished goes on to its budget.
-        deploy/local.sh --actors "$ACTORS" --task "$task" --preset "$PRESET" --steps "$STEPS" --run-dir "$run" --continue "${flags[@]}" \
+        "${LSI_LOCAL_SH:-deploy/local.sh}" --actors "$ACTORS" --task "$task" --preset "$PRESET" --steps "$STEPS" --run-dir "$run" --continue "${flags[@]}" \
           -- --set "run.seed=$seed" >>"$OUT/$task-$variant-s$seed.log" 2>&1
+        # local.sh exits 0 when stopped by a signal too: a run stopped short of its budget must
+        # not be evaluated and counted as done.
+        if [ ! -f "$run/finished" ]; then
+          echo "experiment: $run stopped before its $STEPS env steps (see $OUT/$task-$variant-s$seed.log); run the same command again to continue it" >&2
+          exit 1
+        fi
         deploy/eval.sh --run-dir "$run" --episodes "$EPISODES" --policy "$POLICY" --label "$variant-s$seed" --out "$OUT/eval/$task" >&2
         touch "$run/eval.done"
       fi

@@ -155,6 +155,9 @@ trap 'echo; echo "local: stopping…" >&2; stop_all; status_line >&2; echo "loca
 
 echo "local: run dir $RUN_DIR, $ACTORS actor(s), task $TASK, preset $PRESET, budget $([ "${BUDGET:-0}" -gt 0 ] && echo "$BUDGET env steps" || echo "none (until stopped)")" >&2
 RESTARTS[annotator]=0
+# `finished` marks a run that went to its budget (experiment.sh evaluates only those); a resumed
+# run has not, until it gets there again.
+rm -f "$RUN_DIR/finished"
 [ "$ANNOTATOR" = 1 ] && start annotator annotator
 LEARNER_ARGS=()
 [ "$RESUME" = 1 ] && LEARNER_ARGS=(--resume)
@@ -204,6 +207,7 @@ while true; do
     echo "local: all actors finished their shares of the run's $BUDGET env steps" >&2
     stop_all
     status_line >&2
+    touch "$RUN_DIR/finished"
     exit 0
   fi
   now=$(date +%s)

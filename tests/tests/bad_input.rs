@@ -202,3 +202,26 @@ fn cpu_share_sh_names_bad_input_and_measures_a_run_s_processes() {
     assert!(cpu > 0.05 && cpu < 2.5, "busy process measured at {cpu} CPU s in 2 s: {out}");
     assert!(out.starts_with("window ") && out.contains(" s: 0 updates"), "{out}");
 }
+
+#[test]
+fn experiment_sh_does_not_evaluate_a_run_stopped_before_its_budget() {
+    // local.sh exits 0 when a signal stops it; what tells a finished run is its `finished` mark.
+    let tmp = tempfile::tempdir().unwrap();
+    let stopped = tmp.path().join("stopped-local.sh");
+    std::fs::write(&stopped, "#!/bin/sh\necho \"stopped early: $*\"\nexit 0\n").unwrap();
+    std::fs::set_permissions(&stopped, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let out_dir = tmp.path().join("exp");
+    let out = Command::new(workspace_root().join("deploy/experiment.sh"))
+        .args(["--tasks", "log", "--seeds", "0", "--steps", "100", "--out"])
+        .arg(&out_dir)
+        .env("LSI_LOCAL_SH", &stopped)
+        .env("LSI_BIN_DIR", "/nonexistent")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("log-ls-imagine-s0 stopped before its 100 env steps") && err.contains("run the same command again"), "{err}");
+    assert!(!out_dir.join("log-ls-imagine-s0/eval.done").exists() && !out_dir.join("eval").exists(), "an unfinished run was evaluated");
+    let log = std::fs::read_to_string(out_dir.join("log-ls-imagine-s0.log")).unwrap();
+    assert!(log.contains("--continue") && log.contains("run.seed=0"), "{log}");
+}

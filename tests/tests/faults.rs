@@ -70,12 +70,14 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     kill9(local_pid(&run, "learner").expect("learner pid"));
     let status = finish(&mut first, "local.sh to stop after the learner died", log);
     assert!(!status.success(), "the run must stop when the learner dies\n{}", log());
+    assert!(!run.join("finished").exists(), "a run stopped short of its budget is marked finished");
     let on_disk_before = episodes_on_disk(&run);
 
     let mut second = local(tmp.path(), &run, true, &[]);
     let status = finish(&mut second, "the resumed run to finish", log);
     let text = log();
     assert!(status.success(), "{text}");
+    assert!(run.join("finished").exists(), "the run went to its budget but is not marked finished\n{text}");
     assert_eq!(text.matches("restart #").count(), 3, "{text}");
 
     let ls: LearnerStats = read_json(&run.join("stats/learner.json")).unwrap();
