@@ -134,7 +134,10 @@ declare -A PID RESTARTS
 
 start() { # start NAME BINARY ARGS...
   local name=$1 bin=$2; shift 2
-  "$BIN/$bin" "$@" "${ARGS[@]}" >>"$RUN_DIR/logs/$name.log" 2>&1 &
+  # A session of its own: a Ctrl-C (or a signal to this script's process group) reaches only this
+  # script, whose trap stops the processes in order. Reached directly as well, a process would
+  # take the trap's SIGTERM as a second signal and exit at once, without its last checkpoint.
+  setsid "$BIN/$bin" "$@" "${ARGS[@]}" >>"$RUN_DIR/logs/$name.log" 2>&1 &
   PID[$name]=$!
   echo "${PID[$name]}" >"$RUN_DIR/pids/$name.pid"
 }
@@ -151,7 +154,17 @@ status_line() {
   for n in "${!RESTARTS[@]}"; do r=$((r + ${RESTARTS[$n]})); done
   echo "local: $("$BIN/learner" status --run-dir "$RUN_DIR" 2>/dev/null || echo 'starting…') restarts=$r"
 }
-trap 'echo; echo "local: stopping…" >&2; stop_all; status_line >&2; echo "local: stopped; run dir $RUN_DIR" >&2; exit 0' INT TERM
+on_stop() {
+  # `|| true`: after a hang-up the terminal is gone, and a failed echo must not end the stop early.
+  echo >&2 || true; echo "local: stopping…" >&2 || true
+  stop_all
+  status_line >&2 || true
+  echo "local: stopped; run dir $RUN_DIR" >&2 || true
+  exit 0
+}
+# HUP too: the processes have sessions of their own (see `start`), so a closed terminal reaches
+# only this script, which must then stop them.
+trap on_stop INT TERM HUP
 
 echo "local: run dir $RUN_DIR, $ACTORS actor(s), task $TASK, preset $PRESET, budget $([ "${BUDGET:-0}" -gt 0 ] && echo "$BUDGET env steps" || echo "none (until stopped)")" >&2
 RESTARTS[annotator]=0

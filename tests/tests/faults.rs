@@ -98,3 +98,52 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(config.contains("entropy = 0.0004"), "the resumed run lost the first launch's --set:\n{config}");
 }
+
+/// Starts a run, waits until the learner trains, sends `signal` to local.sh's process group (as a
+/// terminal does to its foreground group) and checks that the learner still saw one signal only
+/// (the supervisor's): it drains, writes its episodes and checkpoints its last update, and no
+/// process of the run is left.
+fn stop_by_signal_to_the_group(signal: i32) {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let log = || std::fs::read_to_string(tmp.path().join("local.log")).unwrap_or_default();
+    let out = std::fs::File::create(tmp.path().join("local.log")).unwrap();
+    let child = std::os::unix::process::CommandExt::process_group(
+        Command::new(workspace_root().join("deploy/local.sh"))
+            .args(["--actors", "2", "--preset", "tiny", "--task", "log", "--no-annotator", "--steps", "100000", "--run-dir"])
+            .arg(&run)
+            .env("LSI_BIN_DIR", bin("actor").parent().unwrap())
+            .stdout(out.try_clone().unwrap())
+            .stderr(out)
+            .stdin(Stdio::null()),
+        0,
+    )
+    .spawn()
+    .unwrap();
+    let mut l = LocalSh(child);
+    let trained = || read_json::<LearnerStats>(&run.join("stats/learner.json")).map(|s| s.updates).unwrap_or(0);
+    wait_for("the learner to train", T, || (trained() >= 5).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
+    let learner = local_pid(&run, "learner").expect("learner pid");
+    // SAFETY: kill(2) of the process group this test's child leads.
+    assert_eq!(unsafe { libc::kill(-(l.0.id() as i32), signal) }, 0);
+    let status = finish(&mut l, "local.sh to stop", log);
+    assert!(status.success(), "{status}\n{}", log());
+    let learner_log = std::fs::read_to_string(run.join("logs/learner.log")).unwrap();
+    assert!(learner_log.contains("learner stopped"), "the learner did not stop in order:\n{learner_log}");
+    let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint/state.json")).unwrap()).unwrap();
+    let last = read_json::<LearnerStats>(&run.join("stats/learner.json")).unwrap();
+    assert_eq!(saved["updates"].as_u64(), Some(last.updates), "the last checkpoint is not the learner's last update: {saved}");
+    // SAFETY: signal 0 only asks whether the process exists.
+    assert_ne!(unsafe { libc::kill(learner, 0) }, 0, "the learner outlived local.sh");
+    assert!(!run.join("finished").exists(), "a run stopped by a signal is marked finished");
+}
+
+#[test]
+fn ctrl_c_to_local_sh_s_process_group_stops_the_learner_in_order() {
+    stop_by_signal_to_the_group(libc::SIGINT);
+}
+
+#[test]
+fn a_closed_terminal_stops_the_run_in_order() {
+    stop_by_signal_to_the_group(libc::SIGHUP);
+}
