@@ -40,6 +40,7 @@ for task in $TASKS; do
       if [ ! -f "$run/eval.done" ]; then
         echo "experiment: $task $variant seed $seed" >&2
         # --continue: a run that an earlier invocation left unfinished goes on to its budget.
+        # LSI_LOCAL_SH: another script in local.sh's place (the tests' stand-in for a stopped run).
         "${LSI_LOCAL_SH:-deploy/local.sh}" --actors "$ACTORS" --task "$task" --preset "$PRESET" --steps "$STEPS" --run-dir "$run" --continue "${flags[@]}" \
           -- --set "run.seed=$seed" >>"$OUT/$task-$variant-s$seed.log" 2>&1
         # local.sh exits 0 when stopped by a signal too: a run stopped short of its budget must
