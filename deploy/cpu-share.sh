@@ -42,7 +42,8 @@ B=$(snapshot) T1=$(date +%s.%N)
 read -r U1 E1 < <(counters)
 join <(sort <<<"$A") <(sort <<<"$B") | python3 -c '
 import sys
-tick, secs, du, de = (float(a) for a in sys.argv[1:5])
+tick, t0, t1, du, de = (float(a) for a in sys.argv[1:6])
+secs = t1 - t0
 cpu = {}
 for line in sys.stdin:
     pid, name, t0, _, t1 = line.split()
@@ -55,4 +56,4 @@ for name, c in sorted(cpu.items()):
     per_update = f"{c / du:.2f}" if du else "-"
     print(f"| {name} | {c:.1f} | {c / secs:.2f} | {per_step} | {per_update} |")
 print(f"| all | {sum(cpu.values()):.1f} | {sum(cpu.values()) / secs:.2f} | | |")
-' "$(getconf CLK_TCK)" "$(echo "$T1 - $T0" | bc)" "$((U1 - U0))" "$((E1 - E0))"
+' "$(getconf CLK_TCK)" "$T0" "$T1" "$((U1 - U0))" "$((E1 - E0))"

@@ -12,10 +12,13 @@ use tests::{bin, local_pid, wait_for, workspace_root, LocalSh};
 const T: Duration = Duration::from_secs(180);
 
 
-fn local(tmp: &Path, run: &Path, resume: bool, extra: &[&str]) -> LocalSh {
+/// local.sh on a tiny run of `steps` env steps, in a process group of its own (as a terminal's
+/// foreground job is), its output appended to `tmp/local.log`.
+fn local(tmp: &Path, run: &Path, resume: bool, steps: &str, extra: &[&str]) -> LocalSh {
     let log = std::fs::OpenOptions::new().create(true).append(true).open(tmp.join("local.log")).unwrap();
     let mut cmd = Command::new(workspace_root().join("deploy/local.sh"));
-    cmd.args(["--actors", "2", "--preset", "tiny", "--task", "log", "--no-annotator", "--steps", "4000", "--run-dir"]).arg(run);
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    cmd.args(["--actors", "2", "--preset", "tiny", "--task", "log", "--no-annotator", "--steps", steps, "--run-dir"]).arg(run);
     if resume {
         cmd.arg("--resume");
     }
@@ -55,7 +58,7 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     let received = |run: &Path| read_json::<LearnerStats>(&run.join("stats/learner.json")).map(|s| s.env_steps).unwrap_or(0);
 
     // A setting given only at the first launch: the resumed run must keep it (its config.toml).
-    let mut first = local(tmp.path(), &run, false, &["--set", "behaviour.entropy=0.0004"]);
+    let mut first = local(tmp.path(), &run, false, "4000", &["--set", "behaviour.entropy=0.0004"]);
     let mut victim = 0u32;
     for k in 1..=3 {
         wait_for("the run to make progress", T, || (received(&run) > 600 * k).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
@@ -73,7 +76,7 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     assert!(!run.join("finished").exists(), "a run stopped short of its budget is marked finished");
     let on_disk_before = episodes_on_disk(&run);
 
-    let mut second = local(tmp.path(), &run, true, &[]);
+    let mut second = local(tmp.path(), &run, true, "4000", &[]);
     let status = finish(&mut second, "the resumed run to finish", log);
     let text = log();
     assert!(status.success(), "{text}");
@@ -107,20 +110,7 @@ fn stop_by_signal_to_the_group(signal: i32) {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
     let log = || std::fs::read_to_string(tmp.path().join("local.log")).unwrap_or_default();
-    let out = std::fs::File::create(tmp.path().join("local.log")).unwrap();
-    let child = std::os::unix::process::CommandExt::process_group(
-        Command::new(workspace_root().join("deploy/local.sh"))
-            .args(["--actors", "2", "--preset", "tiny", "--task", "log", "--no-annotator", "--steps", "100000", "--run-dir"])
-            .arg(&run)
-            .env("LSI_BIN_DIR", bin("actor").parent().unwrap())
-            .stdout(out.try_clone().unwrap())
-            .stderr(out)
-            .stdin(Stdio::null()),
-        0,
-    )
-    .spawn()
-    .unwrap();
-    let mut l = LocalSh(child);
+    let mut l = local(tmp.path(), &run, false, "100000", &[]);
     let trained = || read_json::<LearnerStats>(&run.join("stats/learner.json")).map(|s| s.updates).unwrap_or(0);
     wait_for("the learner to train", T, || (trained() >= 5).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
     let learner = local_pid(&run, "learner").expect("learner pid");
