@@ -195,20 +195,45 @@ fn rand_suffix() -> String {
 
 /// `deploy/local.sh` as a child process; on drop it gets SIGTERM (it stops every process it
 /// started), then SIGKILL if it has not exited within 20 s.
-pub struct LocalSh(pub Child);
+pub struct LocalSh {
+    pub child: Child,
+    /// The run's directory, whose `pids/` names the processes local.sh started.
+    pub run: PathBuf,
+}
+
+impl LocalSh {
+    pub fn new(child: Child, run: &Path) -> Self {
+        Self { child, run: run.to_path_buf() }
+    }
+}
 
 impl Drop for LocalSh {
+    /// SIGTERM to local.sh, as a user's Ctrl-C would do; then, because local.sh starts each
+    /// process in a session of its own, kill -9 every process group its `pids/` still names: a
+    /// test that fails with local.sh dead (or stuck) must not leave the run's processes behind.
     fn drop(&mut self) {
-        // SAFETY: plain kill(2) of our own child.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-        for _ in 0..200 {
-            if matches!(self.0.try_wait(), Ok(Some(_))) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(100));
+        // Only a child not yet reaped may be signalled: a reaped one's pid may be another's now.
+        if matches!(self.child.try_wait(), Ok(None)) {
+            // SAFETY: plain kill(2) of our own child, still running.
+            unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
         }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        let stopped = (0..200).any(|_| {
+            let done = matches!(self.child.try_wait(), Ok(Some(_)));
+            if !done {
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            done
+        });
+        if !stopped {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        for pid in std::fs::read_dir(self.run.join("pids")).into_iter().flatten().flatten() {
+            if let Some(pid) = std::fs::read_to_string(pid.path()).ok().and_then(|s| s.trim().parse::<i32>().ok()).filter(|&p| p > 1) {
+                // SAFETY: kill(2) of a process group local.sh started for this run.
+                unsafe { libc::kill(-pid, libc::SIGKILL) };
+            }
+        }
     }
 }
 

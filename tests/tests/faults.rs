@@ -31,7 +31,7 @@ fn local(tmp: &Path, run: &Path, resume: bool, steps: &str, extra: &[&str]) -> L
         .stdin(Stdio::null())
         .spawn()
         .unwrap();
-    LocalSh(child)
+    LocalSh::new(child, run)
 }
 
 
@@ -41,7 +41,7 @@ fn kill9(p: i32) {
 }
 
 fn finish(l: &mut LocalSh, what: &str, log: impl Fn() -> String) -> ExitStatus {
-    wait_for(what, T, || l.0.try_wait().ok().flatten()).unwrap_or_else(|e| panic!("{e}\n{}", log()))
+    wait_for(what, T, || l.child.try_wait().ok().flatten()).unwrap_or_else(|e| panic!("{e}\n{}", log()))
 }
 
 fn episodes_on_disk(run: &Path) -> serde_json::Value {
@@ -75,6 +75,8 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     assert!(!status.success(), "the run must stop when the learner dies\n{}", log());
     assert!(!run.join("finished").exists(), "a run stopped short of its budget is marked finished");
     let on_disk_before = episodes_on_disk(&run);
+    // Before the second launch, which writes its own pids/ into the same run.
+    drop(first);
 
     let mut second = local(tmp.path(), &run, true, "4000", &[]);
     let status = finish(&mut second, "the resumed run to finish", log);
@@ -115,7 +117,7 @@ fn stop_by_signal_to_the_group(signal: i32) {
     wait_for("the learner to train", T, || (trained() >= 5).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
     let learner = local_pid(&run, "learner").expect("learner pid");
     // SAFETY: kill(2) of the process group this test's child leads.
-    assert_eq!(unsafe { libc::kill(-(l.0.id() as i32), signal) }, 0);
+    assert_eq!(unsafe { libc::kill(-(l.child.id() as i32), signal) }, 0);
     let status = finish(&mut l, "local.sh to stop", log);
     assert!(status.success(), "{status}\n{}", log());
     let learner_log = std::fs::read_to_string(run.join("logs/learner.log")).unwrap();

@@ -41,7 +41,7 @@ fn local_sh_runs_four_actors_with_the_annotator_and_restarts_a_killed_one() {
         .stdin(Stdio::null())
         .spawn()
         .unwrap();
-    let mut local = LocalSh(child);
+    let mut local = LocalSh::new(child, &run);
     let local_log = || std::fs::read_to_string(tmp.path().join("local.log")).unwrap_or_default();
 
     // Mid-run: actor 1 has a threshold history; kill it.
@@ -53,7 +53,7 @@ fn local_sh_runs_four_actors_with_the_annotator_and_restarts_a_killed_one() {
     wait_for("the supervisor to restart actor 1", T, || local_pid(&run, "actor-1").filter(|&p| p != old))
         .unwrap_or_else(|e| panic!("{e}\n{}", local_log()));
 
-    let status = wait_for("local.sh to finish the run", T, || local.0.try_wait().ok().flatten()).unwrap_or_else(|e| panic!("{e}\n{}", local_log()));
+    let status = wait_for("local.sh to finish the run", T, || local.child.try_wait().ok().flatten()).unwrap_or_else(|e| panic!("{e}\n{}", local_log()));
     let text = local_log();
     assert!(status.success(), "local.sh failed: {status}\n{text}");
     assert!(text.contains("actor-1 died") && text.contains("restart #1"), "{text}");
