@@ -217,19 +217,13 @@ impl Drop for LocalSh {
             // SAFETY: plain kill(2) of our own child, still running.
             unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
         }
-        let stopped = (0..200).any(|_| {
-            let done = matches!(self.child.try_wait(), Ok(Some(_)));
-            if !done {
-                std::thread::sleep(Duration::from_millis(100));
-            }
-            done
-        });
-        if !stopped {
+        if wait_for("local.sh to stop", Duration::from_secs(20), || self.child.try_wait().ok().flatten()).is_err() {
             let _ = self.child.kill();
             let _ = self.child.wait();
         }
-        for pid in std::fs::read_dir(self.run.join("pids")).into_iter().flatten().flatten() {
-            if let Some(pid) = std::fs::read_to_string(pid.path()).ok().and_then(|s| s.trim().parse::<i32>().ok()).filter(|&p| p > 1) {
+        let names = std::fs::read_dir(self.run.join("pids")).into_iter().flatten().flatten();
+        for name in names.filter_map(|e| e.path().file_stem().map(|s| s.to_string_lossy().into_owned())) {
+            if let Some(pid) = local_pid(&self.run, &name).filter(|&p| p > 1) {
                 // SAFETY: kill(2) of a process group local.sh started for this run.
                 unsafe { libc::kill(-pid, libc::SIGKILL) };
             }
