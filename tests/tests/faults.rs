@@ -10,6 +10,8 @@ use std::time::Duration;
 use tests::{bin, local_pid, wait_for, workspace_root, LocalSh};
 
 const T: Duration = Duration::from_secs(180);
+/// The faults run's budget: 1,500 env steps an actor, of which the first launch takes ≈ 700.
+const STEPS: &str = "3000";
 
 
 /// local.sh on a tiny run of `steps` env steps, in a process group of its own (as a terminal's
@@ -18,6 +20,17 @@ fn local(tmp: &Path, run: &Path, resume: bool, steps: &str, extra: &[&str]) -> L
     let log = std::fs::OpenOptions::new().create(true).append(true).open(tmp.join("local.log")).unwrap();
     let mut cmd = Command::new(workspace_root().join("deploy/local.sh"));
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    // A test run started under nohup or as a background job inherits SIGHUP or SIGINT ignored,
+    // and bash cannot trap a signal ignored at its start: give local.sh a terminal's defaults.
+    // SAFETY: signal(2) is async-signal-safe, as code between fork and exec must be.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
+            for s in [libc::SIGINT, libc::SIGHUP, libc::SIGTERM] {
+                libc::signal(s, libc::SIG_DFL);
+            }
+            Ok(())
+        });
+    }
     cmd.args(["--actors", "2", "--preset", "tiny", "--task", "log", "--no-annotator", "--steps", steps, "--run-dir"]).arg(run);
     if resume {
         cmd.arg("--resume");
@@ -58,18 +71,31 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     let received = |run: &Path| read_json::<LearnerStats>(&run.join("stats/learner.json")).map(|s| s.env_steps).unwrap_or(0);
 
     // A setting given only at the first launch: the resumed run must keep it (its config.toml).
-    let mut first = local(tmp.path(), &run, false, "4000", &["--set", "behaviour.entropy=0.0004"]);
-    let mut victim = 0u32;
+    // The first launch keeps the actors close behind the trainer (a small max_ahead_steps): else
+    // the actor not being killed runs through its whole share of the budget while the other
+    // restarts, and is no longer there to kill, or has nothing left to do after the resume.
+    let first_args = ["--set", "behaviour.entropy=0.0004", "--set", "learner.max_ahead_steps=200"];
+    let mut first = local(tmp.path(), &run, false, STEPS, &first_args);
+    // An actor's env steps over all its incarnations (what a resumed actor starts from).
+    let steps_of = |id: u32| {
+        read_json::<serde_json::Value>(&run.join(format!("state/actor-{id}.json"))).ok().and_then(|v| v["env_steps"].as_u64()).unwrap_or(0)
+    };
+    // Past its share of the random prefill (32), so the resumed actor must not redo any of it.
+    let past_prefill = |id: u32| (steps_of(id) >= 48).then_some(());
     for k in 1..=3 {
-        wait_for("the run to make progress", T, || (received(&run) > 600 * k).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
-        // A "random" actor, deterministic per round so a failure can be replayed.
-        victim = (victim + k as u32) % 2;
-        let name = format!("actor-{victim}");
+        wait_for("the run to make progress", T, || (received(&run) > 200 * k).then_some(())).unwrap_or_else(|e| panic!("{e}\n{}", log()));
+        // Each actor is killed at least once; deterministic so that a failure can be replayed.
+        let id = k as u32 % 2;
+        wait_for("the victim to pass its prefill share", T, || past_prefill(id)).unwrap_or_else(|e| panic!("{e}\n{}", log()));
+        let name = format!("actor-{id}");
         let old = local_pid(&run, &name).expect("pid file");
         kill9(old);
         wait_for("the supervisor to restart the actor", T, || local_pid(&run, &name).filter(|&p| p != old)).unwrap_or_else(|e| panic!("{e}\n{}", log()));
     }
     wait_for("a learner checkpoint", T, || run.join("checkpoint/state.json").exists().then_some(())).unwrap();
+    for id in 0..2 {
+        wait_for("both actors past their prefill share", T, || past_prefill(id)).unwrap_or_else(|e| panic!("{e}\n{}", log()));
+    }
     kill9(local_pid(&run, "learner").expect("learner pid"));
     let status = finish(&mut first, "local.sh to stop after the learner died", log);
     assert!(!status.success(), "the run must stop when the learner dies\n{}", log());
@@ -78,7 +104,7 @@ fn repeated_actor_kills_and_a_learner_kill_then_resume_lose_no_episode() {
     // Before the second launch, which writes its own pids/ into the same run.
     drop(first);
 
-    let mut second = local(tmp.path(), &run, true, "4000", &[]);
+    let mut second = local(tmp.path(), &run, true, STEPS, &["--set", "learner.max_ahead_steps=2048"]);
     let status = finish(&mut second, "the resumed run to finish", log);
     let text = log();
     assert!(status.success(), "{text}");
