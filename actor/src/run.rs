@@ -165,6 +165,7 @@ impl Actor {
         s.sent_short = tx.sent[1];
         s.sent_long = tx.sent[2];
         s.sent_patch = tx.sent[3];
+        s.sent_in_slots = tx.in_slots;
         s.send_retries = tx.retries;
         s.jump_threshold = self.shaping.state.threshold.threshold();
         s.steps_per_sec = s.env_steps as f64 / self.started.elapsed().as_secs_f64().max(1e-9);

@@ -15,6 +15,9 @@ pub struct ActorStats {
     pub sent_short: u64,
     pub sent_long: u64,
     pub sent_patch: u64,
+    /// Short and long tuples whose pixels went into the learner's shared replay slots (the rest
+    /// of them travelled whole, e.g. before the learner's announcement arrived).
+    pub sent_in_slots: u64,
     /// Sends that had to be repeated (no subscriber yet, or the learner's queue full).
     pub send_retries: u64,
     pub weights_version: u64,

@@ -1,6 +1,7 @@
 //! The tuples of the paper as fixed-size, `#[repr(C)]`, padding-free types that live directly in
-//! iceoryx2 shared memory: the actor writes them in place in a loaned sample and the learner copies
-//! them once, into its replay storage.
+//! shared memory. Normally the actor writes a tuple's pixels into a replay slot of the learner and
+//! sends a [`SlotNote`] with the rest (service::slots); a tuple can also travel whole, written in
+//! place in a loaned iceoryx2 sample and copied once into the replay on arrival.
 //!
 //! - [`ShortTuple`] is D_t = (o_t, a_t, M_t, r_t, c_t, j_t, Δ_t, G_t) (paper §3.3, reference §3.2);
 //! - [`LongTuple`] is D′_{t+1} = (o′, a′, M′, r′, c′, j′, Δ′, G′), attached to step t (reference §3.3);
@@ -32,6 +33,10 @@ pub enum TupleKind {
     Short = 1,
     Long = 2,
     Patch = 3,
+    /// A short tuple whose pixels lie in a learner slot ([`SlotNote`]).
+    ShortInSlot = 4,
+    /// A long tuple whose pixels lie in a learner slot ([`SlotNote`]).
+    LongInSlot = 5,
 }
 
 impl TupleKind {
@@ -40,6 +45,8 @@ impl TupleKind {
             1 => Some(Self::Short),
             2 => Some(Self::Long),
             3 => Some(Self::Patch),
+            4 => Some(Self::ShortInSlot),
+            5 => Some(Self::LongInSlot),
             _ => None,
         }
     }
@@ -49,6 +56,7 @@ impl TupleKind {
             Self::Short => std::mem::size_of::<ShortTuple>(),
             Self::Long => std::mem::size_of::<LongTuple>(),
             Self::Patch => std::mem::size_of::<LabelPatch>(),
+            Self::ShortInSlot | Self::LongInSlot => std::mem::size_of::<SlotNote>(),
         }
     }
 }
@@ -145,6 +153,50 @@ pub struct LabelPatch {
     pub _pad: u32,
 }
 
+/// A tuple's scalars, all but its key and pixels: what a [`SlotNote`] carries and what the replay
+/// keeps beside each slot.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Scalars {
+    pub action: u32,
+    pub flags: u32,
+    pub reward: f32,
+    pub intrinsic: f32,
+    pub score: f32,
+    pub delta: f32,
+    pub g: f32,
+}
+
+impl Scalars {
+    /// Those of `t` (a short tuple, or a long one through its short view).
+    pub fn of(t: &ShortTuple) -> Self {
+        let ShortTuple { action, flags, reward, intrinsic, score, delta, g, .. } = *t;
+        Self { action, flags, reward, intrinsic, score, delta, g }
+    }
+}
+
+/// A short or long tuple without its pixels, which the actor wrote into a replay slot the learner
+/// granted it (service::slots): the scalars, the slot and the CRC-32 of the slot's bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct SlotNote {
+    pub key: StepKey,
+    /// The learner start whose slots these are ([`crate::service::ArenaInfo::generation`]).
+    pub generation: u64,
+    pub slot: u32,
+    /// CRC-32 of the slot: o_t then M_t.
+    pub pixels_crc: u32,
+    pub scalars: Scalars,
+    pub _pad: u32,
+}
+
+impl SlotNote {
+    /// The note of `t` (a short tuple, or a long one through its short view) in `slot`.
+    pub fn of(t: &ShortTuple, generation: u64, slot: u32, pixels_crc: u32) -> Self {
+        Self { key: t.key, generation, slot, pixels_crc, scalars: Scalars::of(t), _pad: 0 }
+    }
+}
+
 /// The iceoryx2 user header of every tuple message.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, ZeroCopySend)]
@@ -215,6 +267,8 @@ pub enum Received<'a> {
     Short(&'a ShortTuple),
     Long(&'a LongTuple),
     Patch(&'a LabelPatch),
+    ShortInSlot(&'a SlotNote),
+    LongInSlot(&'a SlotNote),
 }
 
 /// Why a received message was rejected; the learner counts these and never crashes on them.
@@ -244,6 +298,8 @@ pub fn decode<'a>(header: &TupleHeader, body: &'a [u8], verify: bool) -> Result<
         TupleKind::Short => Received::Short(bytemuck::from_bytes(body)),
         TupleKind::Long => Received::Long(bytemuck::from_bytes(body)),
         TupleKind::Patch => Received::Patch(bytemuck::from_bytes(body)),
+        TupleKind::ShortInSlot => Received::ShortInSlot(bytemuck::from_bytes(body)),
+        TupleKind::LongInSlot => Received::LongInSlot(bytemuck::from_bytes(body)),
     })
 }
 

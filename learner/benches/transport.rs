@@ -5,14 +5,15 @@
 //!   cargo bench -p learner --bench transport [-- --tuples 20000]
 //!
 //! The bench re-executes itself as the sender processes (LSI_BENCH_ROLE=sender), so every figure
-//! crosses a real process boundary. `LSI_BENCH_TRANSPORTS=iceoryx2,ring,uds` adds a design study:
-//! senders write into a ring in shared memory the receiver keeps (module `ring`).
+//! crosses a real process boundary. `iceoryx2` is the system's path: the senders write pixels into
+//! the replay's shared slots and send notes (service::slots); `LSI_BENCH_TRANSPORTS=iceoryx2,
+//! iceoryx2-whole,uds` adds whole tuples over iceoryx2, copied into the replay on arrival.
 
 use common::config::TransportConfig;
 use common::service::Services;
 use common::shutdown::Shutdown;
 use common::tuple::{checksum, decode, flags, Received, ShortTuple, StepKey, TupleHeader, TupleKind};
-use learner::replay::Replay;
+use learner::replay::{Incoming, Replay};
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::process::{Child, Command};
@@ -31,8 +32,7 @@ fn main() {
     println!("|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     let senders: Vec<usize> = std::env::var("LSI_BENCH_SENDERS").ok().map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect()).unwrap_or(vec![1, 2, 4]);
-    // LSI_BENCH_TRANSPORTS=iceoryx2 runs one side only, e.g. to profile it; `ring` adds the
-    // design study of a replay in shared memory (module `ring`).
+    // LSI_BENCH_TRANSPORTS=iceoryx2 runs one side only, e.g. to profile it.
     let transports: Vec<String> = std::env::var("LSI_BENCH_TRANSPORTS").map(|v| v.split(',').map(str::to_owned).collect()).unwrap_or(vec!["iceoryx2".into(), "uds".into()]);
     for &n in &senders {
         for t in transports.iter().map(String::as_str) {
@@ -50,7 +50,7 @@ fn main() {
     for &n in &senders {
         let row = |name: &str| rows.iter().find(|(t, m, _)| *t == name && *m == n).map(|r| &r.2);
         let Some(uds) = row("uds") else { continue };
-        for name in ["iceoryx2", "ring"] {
+        for name in ["iceoryx2", "iceoryx2-whole"] {
             let Some(r) = row(name) else { continue };
             println!(
                 "{n} sender(s): {name}/uds rate {:.2}×, learner CPU per tuple {:.2}×",
@@ -88,6 +88,7 @@ fn transport_cfg() -> TransportConfig {
         verify_checksums: env("LSI_BENCH_VERIFY", 1) == 1,
         shm_dir: "/dev/shm".into(),
         max_weights_mib: 1,
+        shared_slots: true,
     }
 }
 
@@ -122,27 +123,45 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
     let mut got = 0usize;
     let mut first: Option<(Instant, f64)> = None;
     let mut timed_from = 0;
+    let (mut in_slots, mut in_slots_before) = (0usize, 0usize);
     let mut children;
     match transport {
-        "iceoryx2" | "ring" => {
+        "iceoryx2" | "iceoryx2-whole" => {
             let services = Services::new("bench-learner", &prefix, n, &transport_cfg()).unwrap();
+            // As the learner does (run.rs): slots granted and announced before the subscriber.
+            let arena = (transport == "iceoryx2").then(|| {
+                let slots = REPLAY_CAPACITY + n * common::service::RING + 4096;
+                replay = Replay::with_shared_slots(REPLAY_CAPACITY, slots, n, 0x5107).unwrap();
+                replay.grant();
+                let p = services.arena_publisher().unwrap();
+                p.publish(replay.arena_info().unwrap()).unwrap();
+                p
+            });
             let mut rx = services.tuple_receiver().unwrap();
             let mut spins = 0;
             children = spawn_senders(transport, n, per, &prefix);
-            // The study's receiver keeps notes of slots instead of copying bodies into the replay.
-            let mut study = (transport == "ring").then(|| ring::Receiver::new(&prefix, n));
+            let mut last_update = Instant::now();
             while got < expected {
                 let k = rx
-                    .drain(1024, |h, m| match (&mut study, m) {
-                        (None, Ok(Received::Short(t))) => replay.insert_short(t).unwrap(),
-                        (Some(s), Ok(Received::Patch(p))) => s.keep(h.actor, p),
+                    .drain(1024, |h, m| match m {
+                        Ok(Received::Short(t)) => replay.insert_short(t).unwrap(),
+                        Ok(Received::ShortInSlot(note)) => {
+                            replay.insert(Incoming::InSlot { actor: h.actor, note }).unwrap();
+                            in_slots += 1;
+                        }
                         _ => panic!("bad message from {}", h.actor),
                     })
                     .unwrap();
+                replay.grant();
+                if let Some(a) = arena.as_ref().filter(|_| last_update.elapsed() > Duration::from_millis(100)) {
+                    a.update_connections();
+                    last_update = Instant::now();
+                }
                 got += k;
                 if got >= warmup && first.is_none() {
                     first = Some((Instant::now(), cpu_seconds()));
                     timed_from = got;
+                    in_slots_before = in_slots;
                 }
                 // The learner's own idle strategy, so CPU time is what the learner really spends.
                 common::service::idle(&mut spins, k);
@@ -180,6 +199,8 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
     }
     assert_eq!(got, expected);
     let count = got - timed_from;
+    // The timed part of the system's path went through the slots, every tuple of it.
+    assert!(transport != "iceoryx2" || in_slots - in_slots_before == count, "{} of {count} timed tuples came in slots", in_slots - in_slots_before);
     Result { count, wall, cpu, rate: count as f64 / wall }
 }
 
@@ -246,27 +267,7 @@ fn sender(args: &[String]) {
         t.flags = if step == 0 { flags::IS_FIRST } else { 0 } | if step == EPISODE_LEN - 1 { flags::IS_LAST } else { 0 };
         t.obs[0] = i as u8;
     };
-    if s("--transport") == "ring" {
-        let services = Services::new(&format!("bench-actor-{id}"), &s("--prefix"), n, &transport_cfg()).unwrap();
-        let mut tx = services.tuple_sender(id, 1, Shutdown::manual()).unwrap();
-        let mut ring = ring::Ring::create(&s("--prefix"), id);
-        for i in 0..count {
-            next(&mut t, i);
-            let pos = i as u64;
-            while pos >= ring.released() + ring::SLOTS as u64 {
-                std::thread::yield_now();
-            }
-            // Plain stores: the receiver reads the slot at once, from this core's cache (streaming
-            // stores sent it to memory and made that read slower).
-            let slot = ring.slot_mut(pos);
-            slot.copy_from_slice(bytemuck::bytes_of(&t));
-            let crc = checksum(slot);
-            tx.send(&common::tuple::LabelPatch { key: StepKey { episode: pos, actor: id, step: crc }, ..Default::default() }).unwrap();
-        }
-        std::thread::sleep(Duration::from_millis(50));
-        return;
-    }
-    if s("--transport") == "iceoryx2" {
+    if s("--transport").starts_with("iceoryx2") {
         let services = Services::new(&format!("bench-actor-{id}"), &s("--prefix"), n, &transport_cfg()).unwrap();
         let mut tx = services.tuple_sender(id, 1, Shutdown::manual()).unwrap();
         let t0 = Instant::now();
@@ -292,124 +293,4 @@ fn sender(args: &[String]) {
         }
     }
     std::thread::sleep(Duration::from_millis(50));
-}
-
-/// The design study behind `LSI_BENCH_TRANSPORTS=ring` (not the system's path): each sender
-/// writes whole tuples into a ring of slots in a file of its own under /dev/shm and sends only a
-/// 32-byte note (position and CRC, carried in a `LabelPatch` body so the study adds no wire type)
-/// through the same iceoryx2 service; the receiver checks the CRC in place and keeps the slot
-/// instead of copying it. It measures what a replay living in shared memory, written by the
-/// actors, would save the learner (docs/transport.md).
-mod ring {
-    use common::tuple::{checksum, LabelPatch};
-    use std::collections::VecDeque;
-    use std::sync::atomic::{AtomicU64, Ordering};
-
-    /// Per sender; the receiver keeps all but the last 64 referenced, as a full replay would.
-    pub const SLOTS: usize = 4096;
-    /// The first page holds the one shared counter: positions below `released + SLOTS` are free.
-    const HEADER: usize = 4096;
-    const BODY: usize = std::mem::size_of::<common::tuple::ShortTuple>();
-    /// Slots start on cache lines, as the replay's do.
-    const STRIDE: usize = BODY.div_ceil(64) * 64;
-    const LEN: usize = HEADER + SLOTS * STRIDE;
-
-    pub struct Ring {
-        base: *mut u8,
-    }
-
-    /// The receiving end: every sender's ring, mapped on its first note, and the positions it
-    /// holds, oldest first; all but the newest `SLOTS - 64` are released, as a full replay evicts.
-    pub struct Receiver {
-        prefix: String,
-        rings: Vec<Option<Ring>>,
-        held: Vec<VecDeque<u64>>,
-        verify: bool,
-    }
-
-    impl Receiver {
-        pub fn new(prefix: &str, senders: usize) -> Self {
-            Self {
-                prefix: prefix.to_owned(),
-                rings: (0..senders).map(|_| None).collect(),
-                held: vec![VecDeque::new(); senders],
-                verify: super::transport_cfg().verify_checksums,
-            }
-        }
-
-        /// A note of slot `key.episode` whose body has CRC `key.step`: check it in place, keep it.
-        pub fn keep(&mut self, actor: u32, note: &LabelPatch) {
-            let a = actor as usize;
-            let ring = self.rings[a].get_or_insert_with(|| Ring::open(&self.prefix, actor));
-            let pos = note.key.episode;
-            if self.verify {
-                assert_eq!(checksum(ring.slot(pos)), note.key.step, "slot checksum");
-            }
-            self.held[a].push_back(pos);
-            while self.held[a].len() > SLOTS - 64 {
-                let old = self.held[a].pop_front().expect("longer than SLOTS - 64");
-                ring.release(old + 1);
-            }
-        }
-    }
-
-    fn path(prefix: &str, id: u32) -> String {
-        format!("/dev/shm/{prefix}-ring-{id}")
-    }
-
-    fn map(path: &str, create: bool) -> *mut u8 {
-        let c = std::ffi::CString::new(path).expect("no NUL in the path");
-        let flags = if create { libc::O_RDWR | libc::O_CREAT | libc::O_TRUNC } else { libc::O_RDWR };
-        // SAFETY: plain libc calls on a path we own; the mapping is never unmapped (the process
-        // ends with the bench) and every access stays inside LEN.
-        unsafe {
-            let fd = libc::open(c.as_ptr(), flags, 0o600);
-            assert!(fd >= 0, "cannot open {path}");
-            if create {
-                assert_eq!(libc::ftruncate(fd, LEN as libc::off_t), 0, "cannot size {path}");
-            }
-            let p = libc::mmap(std::ptr::null_mut(), LEN, libc::PROT_READ | libc::PROT_WRITE, libc::MAP_SHARED, fd, 0);
-            assert!(p != libc::MAP_FAILED, "cannot map {path}");
-            libc::close(fd);
-            p as *mut u8
-        }
-    }
-
-    impl Ring {
-        pub fn create(prefix: &str, id: u32) -> Self {
-            Self { base: map(&path(prefix, id), true) }
-        }
-
-        /// The receiver's end; the file goes once both ends have it mapped.
-        pub fn open(prefix: &str, id: u32) -> Self {
-            let r = Self { base: map(&path(prefix, id), false) };
-            let _ = std::fs::remove_file(path(prefix, id));
-            r
-        }
-
-        fn counter(&self) -> &AtomicU64 {
-            // SAFETY: the header page is 4096-aligned, zero-initialised by ftruncate, and only
-            // ever accessed through this atomic.
-            unsafe { &*(self.base as *const AtomicU64) }
-        }
-
-        pub fn released(&self) -> u64 {
-            self.counter().load(Ordering::Acquire)
-        }
-
-        pub fn release(&self, below: u64) {
-            self.counter().store(below, Ordering::Release)
-        }
-
-        pub fn slot(&self, pos: u64) -> &[u8] {
-            // SAFETY: inside the mapping; the sender does not write this slot again until the
-            // receiver releases it.
-            unsafe { std::slice::from_raw_parts(self.base.add(HEADER + (pos as usize % SLOTS) * STRIDE), BODY) }
-        }
-
-        pub fn slot_mut(&mut self, pos: u64) -> &mut [u8] {
-            // SAFETY: inside the mapping; the caller waited until the receiver released it.
-            unsafe { std::slice::from_raw_parts_mut(self.base.add(HEADER + (pos as usize % SLOTS) * STRIDE), BODY) }
-        }
-    }
 }

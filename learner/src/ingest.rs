@@ -1,7 +1,7 @@
 //! From received messages into the replay: sequence checks per actor incarnation (exactly once),
-//! then one copy of each body into the replay's storage.
+//! then each tuple into the replay: kept in the shared slot it was written into, or copied once.
 
-use crate::replay::{Replay, ReplayError};
+use crate::replay::{Incoming, Replay, ReplayError};
 use common::stats::{LearnerStats, ReceivedFrom};
 use common::tuple::{DecodeError, Received, TupleHeader};
 
@@ -52,18 +52,19 @@ impl Ingest {
             }
             Ok(Received::Short(t)) => {
                 from.short += 1;
-                match replay.insert_short(t) {
-                    // A learner restarted mid-episode: keep the rest of that episode as a fragment.
-                    Err(ReplayError::UnknownEpisode(_)) if !t.is_first() => {
-                        self.fragments += 1;
-                        replay.insert_short_fragment(t)
-                    }
-                    r => r,
-                }
+                Self::insert_short(&mut self.fragments, replay, Incoming::Whole(t))
+            }
+            Ok(Received::ShortInSlot(note)) => {
+                from.short += 1;
+                Self::insert_short(&mut self.fragments, replay, Incoming::InSlot { actor: h.actor, note })
             }
             Ok(Received::Long(t)) => {
                 from.long += 1;
                 replay.insert_long(t)
+            }
+            Ok(Received::LongInSlot(note)) => {
+                from.long += 1;
+                replay.insert_long_from(Incoming::InSlot { actor: h.actor, note })
             }
             Ok(Received::Patch(p)) => {
                 from.patch += 1;
@@ -75,6 +76,17 @@ impl Ingest {
             if self.stats.rejected_by_replay <= 10 {
                 tracing::warn!(actor = h.actor, seq = h.seq, "replay refused a tuple: {e}");
             }
+        }
+    }
+
+    fn insert_short(fragments: &mut u64, replay: &mut Replay, t: Incoming<'_>) -> Result<(), ReplayError> {
+        match replay.insert(t) {
+            // A learner restarted mid-episode: keep the rest of that episode as a fragment.
+            Err(ReplayError::UnknownEpisode(_)) if !t.is_first() => {
+                *fragments += 1;
+                replay.insert_fragment(t)
+            }
+            r => r,
         }
     }
 

@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 
 const LOG_PERIOD: Duration = Duration::from_secs(5);
 const STATS_PERIOD: Duration = Duration::from_secs(1);
+const ARENA_PERIOD: Duration = Duration::from_millis(50);
 /// Messages handled between two looks at the clock and the finished-episode list.
 const DRAIN_BATCH: usize = 1024;
 
@@ -33,7 +34,13 @@ pub fn serve(cli: Cli) -> Result<()> {
     std::fs::create_dir_all(&cfg.run.dir).with_context(|| format!("cannot create run dir {}", cfg.run.dir.display()))?;
     std::fs::write(cfg.run.dir.join("config.toml"), cfg.to_toml())?;
 
-    let shared = Arc::new(Shared { replay: Mutex::new(Replay::new(cfg.replay.capacity_steps)), counters: Default::default() });
+    let replay = if cfg.transport.shared_slots {
+        let slots = shared_slots(&cfg);
+        Replay::with_shared_slots(cfg.replay.capacity_steps, slots, cfg.actor.count, rand::random::<u64>())?
+    } else {
+        Replay::new(cfg.replay.capacity_steps)
+    };
+    let shared = Arc::new(Shared { replay: Mutex::new(replay), counters: Default::default() });
     let mut reloaded_steps = 0;
     if cli.reload || cli.resume {
         let mut replay = shared.replay.lock().expect("replay lock");
@@ -50,6 +57,21 @@ pub fn serve(cli: Cli) -> Result<()> {
         tracing::info!(updates = state.updates, env_steps, checkpoint_env_steps = state.env_steps, "resuming");
     }
     let mut services = Services::new("learner", &cfg.service_prefix(), cfg.actor.count, &cfg.transport)?;
+    // Announced before the tuple subscriber exists, so that actors starting with this learner
+    // write into its slots from their first tuple.
+    let info = {
+        let mut replay = shared.replay.lock().expect("replay lock");
+        replay.grant();
+        replay.arena_info()
+    };
+    let arena = match info {
+        Some(info) => {
+            let p = services.arena_publisher()?;
+            p.publish(info)?;
+            Some(p)
+        }
+        None => None,
+    };
     let mut rx = services.tuple_receiver()?;
     let mut weights = services.weights_publisher()?;
     let writer = if cfg.learner.save_episodes { Some(EpisodeWriter::start(episodes_dir.clone(), crate::writer::episode_metrics_dir(&cfg.run.dir))?) } else { None };
@@ -77,7 +99,7 @@ pub fn serve(cli: Cli) -> Result<()> {
     };
     tracing::info!(prefix = services.prefix(), actors = cfg.actor.count, torch_threads = cfg.learner.torch_threads, "learner serving");
 
-    let (mut last_log, mut last_stats) = (Instant::now(), Instant::now());
+    let (mut last_log, mut last_stats, mut last_arena) = (Instant::now(), Instant::now(), Instant::now());
     let mut last_total = 0;
     let mut idle_spins = 0u32;
     let mut was_waiting = false;
@@ -112,6 +134,11 @@ pub fn serve(cli: Cli) -> Result<()> {
             tracing::debug!(version = v, updates = version, bytes = blob.len(), "policy weights broadcast");
         }
         idle(&mut idle_spins, n);
+        // Often, so that a starting actor writes into the slots after a moment, not a second.
+        if let Some(a) = arena.as_ref().filter(|_| last_arena.elapsed() >= ARENA_PERIOD) {
+            a.update_connections();
+            last_arena = Instant::now();
+        }
         if last_stats.elapsed() >= STATS_PERIOD {
             services.maybe_cleanup();
             weights.update_connections();
@@ -158,8 +185,18 @@ pub fn serve(cli: Cli) -> Result<()> {
 fn drain_counted(rx: &mut TupleReceiver, ingest: &mut Ingest, replay: &mut Replay, shared: &Shared) -> Result<usize> {
     let before = ingest.short_tuples();
     let n = rx.drain(DRAIN_BATCH, |h, m| ingest.handle(h, m, replay))?;
+    replay.grant();
     shared.counters.env_steps.fetch_add(ingest.short_tuples() - before, Ordering::Relaxed);
     Ok(n)
+}
+
+/// Slots per pool: the capacity, what actors may hold granted, and the episodes the replay keeps
+/// past its capacity because they are still in progress (one per actor incarnation, dead ones
+/// included, each up to the longest episode).
+fn shared_slots(cfg: &common::config::Config) -> usize {
+    let longest = if cfg.world.max_steps > 0 { cfg.world.max_steps as usize } else { 2000 };
+    let a = cfg.actor.count;
+    cfg.replay.capacity_steps + a * common::service::RING + (2 * a + 8) * longest
 }
 
 fn fill_stats(ingest: &mut Ingest, replay: &Replay, shared: &Shared, dt: Duration, last_total: &mut u64) {

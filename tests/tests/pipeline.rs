@@ -49,6 +49,9 @@ fn exactly_once(n: usize, test: &str) {
         assert_eq!((r.short, r.long, r.patch), (a.sent_short, a.sent_long, a.sent_patch), "actor {id}");
         assert_eq!((r.duplicates, r.gaps), (0, 0), "actor {id}");
         assert!(a.sent_short > 300 && a.sent_long > 0 && a.sent_patch > 0, "{a:?}");
+        // The system's path: pixels into the learner's shared slots, all but the few tuples
+        // sent before the learner's announcement reached the actor.
+        assert!(a.sent_in_slots * 10 > (a.sent_short + a.sent_long) * 9, "{a:?}");
     }
     assert_eq!(ls.bad_messages, 0, "checksums");
     assert_eq!(ls.rejected_by_replay, 0, "{}", run.log("learner"));
@@ -107,4 +110,7 @@ fn killed_actor_does_not_stop_the_others_and_reconnects() {
     let ls = learner_stats(&run).unwrap();
     assert!(ls.from.values().all(|f| f.duplicates == 0 && f.gaps == 0), "{:?}", ls.from);
     assert_eq!(ls.bad_messages, 0);
+    // The restarted actor went on taking the dead one's grants: every note was accepted.
+    assert_eq!(ls.rejected_by_replay, 0, "{}", run.log("learner"));
+    assert!(actor_stats(&run, 1).sent_in_slots > 0, "{:?}", actor_stats(&run, 1));
 }

@@ -150,6 +150,9 @@ pub struct TransportConfig {
     pub shm_dir: PathBuf,
     /// Largest policy-weights blob the learner may broadcast, in MiB (reserved once).
     pub max_weights_mib: usize,
+    /// Actors write tuples' pixels straight into the learner's replay slots (shared memory the
+    /// learner owns) and send only the rest; false sends whole tuples, copied on arrival.
+    pub shared_slots: bool,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -284,6 +287,7 @@ impl Default for Config {
                 verify_checksums: true,
                 shm_dir: "/dev/shm".into(),
                 max_weights_mib: 64,
+                shared_slots: true,
             },
             replay: ReplayConfig { capacity_steps: 100_000, batch: 16, seq_len: 32, reward_share: 0.0 },
             learner: LearnerConfig {

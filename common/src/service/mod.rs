@@ -1,4 +1,5 @@
-//! The three iceoryx2 channels of the design, with the pitfalls of shared/docs/iceoryx2.md handled
+//! The iceoryx2 channels of the design (tuples, weights, affordance maps, and the announcement of
+//! the learner's shared replay slots), with the pitfalls of shared/docs/iceoryx2.md handled
 //! here once:
 //! - QoS (ports, nodes, buffers) is set in code from the actor count, never from a config file that
 //!   is searched relative to the working directory;
@@ -11,11 +12,13 @@
 
 mod affordance;
 mod shm;
+mod slots;
 mod tuples;
 mod weights;
 
 pub use affordance::{affordance_error, AffordanceClient, AffordanceRequest, AffordanceResponse, MapReply, MAX_FRAME_BYTES, MAX_MAP_BYTES};
 pub use shm::{check_shm, shm_required_bytes};
+pub use slots::{ArenaInfo, ArenaPublisher, ArenaSubscriber, SlotPool, RING, SLOT_BYTES};
 pub use tuples::{idle, SendStats, TupleReceiver, TupleSender};
 pub use weights::{WeightsHeader, WeightsPublisher, WeightsSubscriber};
 

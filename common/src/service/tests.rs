@@ -1,6 +1,7 @@
 use super::*;
 use crate::shutdown::Shutdown;
 use crate::tuple::{flags, LabelPatch, Received, ShortTuple, StepKey};
+use slots::ArenaInfo;
 
 fn cfg() -> TransportConfig {
     crate::config::Config::default().transport
@@ -35,6 +36,7 @@ fn tuples_arrive_in_order_and_intact() {
             }
             Received::Patch(p) => seen.push((h.seq, -(p.delta as i64))),
             Received::Long(_) => panic!("no long tuple was sent"),
+            Received::ShortInSlot(_) | Received::LongInSlot(_) => panic!("no learner announced slots"),
         })
         .unwrap();
     }
@@ -98,4 +100,51 @@ fn too_little_shared_memory_is_a_clear_error() {
     c.subscriber_buffer = 10_000_000;
     let err = Services::new("u-shm", &prefix("shm"), 4, &c).err().expect("refused").to_string();
     assert!(err.contains("too little shared memory in /dev/shm"), "{err}");
+}
+
+#[test]
+fn tuples_go_into_announced_slots_with_only_notes_on_the_service() {
+    let p = prefix("slots");
+    let learner = Services::new("u-learner", &p, 1, &cfg()).unwrap();
+    let (short, long) = (SlotPool::create("u-short", 64, 1, 42).unwrap(), SlotPool::create("u-long", 64, 1, 42).unwrap());
+    (10..14).for_each(|s| short.give(0, s));
+    long.give(0, 5);
+    let info = ArenaInfo { pid: std::process::id(), actors: 1, generation: 42, short_fd: short.fd(), long_fd: long.fd(), short_slots: 64, long_slots: 64 };
+    let publisher = learner.arena_publisher().unwrap();
+    publisher.publish(info).unwrap();
+    let mut rx = learner.tuple_receiver().unwrap();
+    let actor = Services::new("u-actor", &p, 1, &cfg()).unwrap();
+    let mut tx = actor.tuple_sender(0, 7, Shutdown::manual()).unwrap();
+    publisher.update_connections();
+    for step in 0..3u32 {
+        tx.send_with(|t: &mut ShortTuple| {
+            t.key = StepKey { episode: 9, actor: 0, step };
+            t.obs.fill(step as u8 + 1);
+            t.affordance[0] = 77;
+            t.reward = step as f32;
+        })
+        .unwrap();
+    }
+    let mut l: crate::tuple::LongTuple = bytemuck::Zeroable::zeroed();
+    l.obs.fill(200);
+    tx.send(&l).unwrap();
+    assert_eq!(tx.stats.in_slots, 4);
+    let mut notes = Vec::new();
+    while notes.len() < 4 {
+        rx.drain(10, |h, m| match m.unwrap() {
+            Received::ShortInSlot(n) => notes.push((h.kind, *n)),
+            Received::LongInSlot(n) => notes.push((h.kind, *n)),
+            _ => panic!("a whole tuple, though slots were announced"),
+        })
+        .unwrap();
+    }
+    for (i, (kind, n)) in notes.iter().enumerate() {
+        let (pool, slot, fill) = if i < 3 { (&short, 10 + i as u32, i as u8 + 1) } else { (&long, 5, 200) };
+        assert_eq!((n.generation, n.slot, n.key.step as usize % 3, *kind), (42, slot, i % 3, if i < 3 { 4 } else { 5 }));
+        // SAFETY: the test reads slots its own sender wrote before their notes.
+        let bytes = unsafe { std::slice::from_raw_parts(pool.slot_ptr(slot), SLOT_BYTES) };
+        assert_eq!(crate::tuple::checksum(bytes), n.pixels_crc);
+        assert!(bytes[..crate::tuple::OBS_BYTES].iter().all(|&b| b == fill));
+    }
+    assert_eq!(notes[2].1.scalars.reward, 2.0);
 }

@@ -7,31 +7,15 @@
 //! the copy of a short tuple 2–2.4× faster on the development machine (see
 //! docs/transport.md, "Benchmark").
 
-use common::tuple::{ShortTuple, StepKey, MAP_BYTES, OBS_BYTES};
+use common::service::{SlotPool, SLOT_BYTES};
+pub use common::tuple::Scalars;
+use common::tuple::{checksum, ShortTuple, SlotNote, StepKey, MAP_BYTES, OBS_BYTES};
+use std::collections::VecDeque;
 
 /// Marks "no slot", e.g. a step without a long-term tuple.
 pub const NONE: u32 = u32::MAX;
 /// Slots per block: 16 MiB of pixels, allocated zeroed so untouched pages cost nothing.
 const BLOCK: usize = 1024;
-
-/// The scalars of a tuple, kept together because the sampler reads them together.
-#[derive(Clone, Copy, Default)]
-pub struct Scalars {
-    pub action: u32,
-    pub flags: u32,
-    pub reward: f32,
-    pub intrinsic: f32,
-    pub score: f32,
-    pub delta: f32,
-    pub g: f32,
-}
-
-impl Scalars {
-    fn of(t: &ShortTuple) -> Self {
-        let ShortTuple { action, flags, reward, intrinsic, score, delta, g, .. } = *t;
-        Self { action, flags, reward, intrinsic, score, delta, g }
-    }
-}
 
 /// A zeroed byte buffer whose usable part starts on a cache line, so that every slot (a
 /// multiple of 64 bytes long) covers whole lines and streaming stores never write part of one.
@@ -60,16 +44,11 @@ const _: () = assert!(OBS_BYTES % LINE == 0 && MAP_BYTES % LINE == 0);
 struct Block {
     obs: Lines,
     affordance: Lines,
-    scalars: Box<[Scalars]>,
 }
 
 impl Block {
     fn new() -> Self {
-        Self {
-            obs: Lines::zeroed(BLOCK * OBS_BYTES),
-            affordance: Lines::zeroed(BLOCK * MAP_BYTES),
-            scalars: vec![Scalars::default(); BLOCK].into_boxed_slice(),
-        }
+        Self { obs: Lines::zeroed(BLOCK * OBS_BYTES), affordance: Lines::zeroed(BLOCK * MAP_BYTES) }
     }
 }
 
@@ -128,13 +107,41 @@ mod x86 {
     }
 }
 
+/// Where the pixels live: blocks of this process's memory, or the learner's shared slots that
+/// actors write into (service::slots), with the order each actor was granted slots in.
+enum Pixels {
+    Heap(Vec<Block>),
+    Shared { pool: SlotPool, granted: Vec<VecDeque<u32>> },
+}
+
+/// Why a slot note was refused; its slot goes back to the free list.
+#[derive(Debug, Clone, thiserror::Error, PartialEq, Eq)]
+pub enum SlotError {
+    #[error("slot {slot} was not granted to actor {actor}")]
+    NotGranted { actor: u32, slot: u32 },
+    #[error("the pixels in slot {slot} do not match their checksum")]
+    Checksum { slot: u32 },
+    #[error("a note for generation {got:016x}, not this learner's {want:016x}")]
+    Generation { got: u64, want: u64 },
+    #[error("this replay keeps its pixels in its own memory: a note is not for it")]
+    NoSharedSlots,
+    #[error("all {0} shared slots are in use")]
+    Full(usize),
+}
+
 /// Struct-of-arrays storage of tuples without their keys (the owning episode knows them).
 /// Long-term tuples are stored in an arena of their own through their short-tuple view.
-#[derive(Default)]
 pub struct Arena {
-    blocks: Vec<Block>,
+    pixels: Pixels,
+    scalars: Vec<Scalars>,
     free: Vec<u32>,
     in_use: usize,
+}
+
+impl Default for Arena {
+    fn default() -> Self {
+        Self { pixels: Pixels::Heap(Vec::new()), scalars: Vec::new(), free: Vec::new(), in_use: 0 }
+    }
 }
 
 fn split(slot: u32) -> (usize, usize) {
@@ -142,21 +149,84 @@ fn split(slot: u32) -> (usize, usize) {
 }
 
 impl Arena {
-    /// Copies `t` into a free slot and returns it.
-    pub fn put(&mut self, t: &ShortTuple) -> u32 {
-        let slot = self.free.pop().unwrap_or_else(|| {
-            let next = (self.blocks.len() * BLOCK) as u32;
-            self.blocks.push(Block::new());
-            self.free.extend((next + 1..next + BLOCK as u32).rev());
-            next
-        });
+    /// An arena whose pixels are `pool`'s slots, all free.
+    pub fn shared(pool: SlotPool) -> Self {
+        let n = pool.slots();
+        let granted = (0..pool.actors()).map(|_| VecDeque::new()).collect();
+        // Lowest slots first, so the pages in use stay together.
+        Self { pixels: Pixels::Shared { pool, granted }, scalars: vec![Scalars::default(); n], free: (0..n as u32).rev().collect(), in_use: 0 }
+    }
+
+    pub fn pool(&self) -> Option<&SlotPool> {
+        match &self.pixels {
+            Pixels::Shared { pool, .. } => Some(pool),
+            Pixels::Heap(_) => None,
+        }
+    }
+
+    fn take_free(&mut self) -> Result<u32, SlotError> {
+        if let Some(s) = self.free.pop() {
+            return Ok(s);
+        }
+        match &mut self.pixels {
+            Pixels::Heap(blocks) => {
+                let next = (blocks.len() * BLOCK) as u32;
+                blocks.push(Block::new());
+                self.scalars.resize(self.scalars.len() + BLOCK, Scalars::default());
+                self.free.extend((next + 1..next + BLOCK as u32).rev());
+                Ok(next)
+            }
+            Pixels::Shared { pool, .. } => Err(SlotError::Full(pool.slots())),
+        }
+    }
+
+    /// Copies `t` into a free slot and returns it (a tuple that came whole, or from disk).
+    pub fn put(&mut self, t: &ShortTuple) -> Result<u32, SlotError> {
+        let slot = self.take_free()?;
         self.in_use += 1;
-        let (b, i) = split(slot);
-        let block = &mut self.blocks[b];
-        stream_copy(block.obs.slot_mut(i, OBS_BYTES), &t.obs);
-        stream_copy(block.affordance.slot_mut(i, MAP_BYTES), &t.affordance);
-        block.scalars[i] = Scalars::of(t);
-        slot
+        stream_copy(self.obs_mut(slot), &t.obs);
+        stream_copy(self.affordance_mut(slot), &t.affordance);
+        self.scalars[slot as usize] = Scalars::of(t);
+        Ok(slot)
+    }
+
+    /// Keeps the slot an actor wrote and announced with `note`, once its pixels check out. Slots
+    /// granted to `actor` before it were taken by a dead incarnation and never announced: freed.
+    pub fn adopt(&mut self, actor: u32, note: &SlotNote) -> Result<u32, SlotError> {
+        let Pixels::Shared { pool, granted } = &mut self.pixels else { return Err(SlotError::NoSharedSlots) };
+        if note.generation != pool.generation() {
+            return Err(SlotError::Generation { got: note.generation, want: pool.generation() });
+        }
+        let slot = note.slot;
+        let queue = granted.get_mut(actor as usize).ok_or(SlotError::NotGranted { actor, slot })?;
+        let at = queue.iter().position(|&s| s == slot).ok_or(SlotError::NotGranted { actor, slot })?;
+        self.free.extend(queue.drain(..at));
+        queue.pop_front();
+        self.in_use += 1;
+        // SAFETY: granted to this actor, which wrote it before its note and never touches it again.
+        let bytes = unsafe { std::slice::from_raw_parts(pool.slot_ptr(slot), SLOT_BYTES) };
+        if checksum(bytes) != note.pixels_crc {
+            self.release(slot);
+            return Err(SlotError::Checksum { slot });
+        }
+        // Kept together beside the slot, because the sampler reads them together.
+        self.scalars[slot as usize] = note.scalars;
+        Ok(slot)
+    }
+
+    /// Fills every actor's grant ring from the free slots; returns how many it granted.
+    pub fn grant(&mut self) -> usize {
+        let Pixels::Shared { pool, granted } = &mut self.pixels else { return 0 };
+        let mut n = 0;
+        for (actor, queue) in granted.iter_mut().enumerate() {
+            for _ in 0..pool.room(actor) {
+                let Some(slot) = self.free.pop() else { return n };
+                pool.give(actor, slot);
+                queue.push_back(slot);
+                n += 1;
+            }
+        }
+        n
     }
 
     pub fn release(&mut self, slot: u32) {
@@ -164,24 +234,50 @@ impl Arena {
         self.free.push(slot);
     }
 
+    fn bytes(&self, slot: u32, at: usize, len: usize) -> &[u8] {
+        match &self.pixels {
+            Pixels::Heap(blocks) => {
+                let (b, i) = split(slot);
+                if at == 0 { blocks[b].obs.slot(i, len) } else { blocks[b].affordance.slot(i, len) }
+            }
+            // SAFETY: a slot in use is written by nobody (see `adopt`); in bounds of the pool.
+            Pixels::Shared { pool, .. } => unsafe { std::slice::from_raw_parts(pool.slot_ptr(slot).add(at), len) },
+        }
+    }
+
+    fn bytes_mut(&mut self, slot: u32, at: usize, len: usize) -> &mut [u8] {
+        match &mut self.pixels {
+            Pixels::Heap(blocks) => {
+                let (b, i) = split(slot);
+                if at == 0 { blocks[b].obs.slot_mut(i, len) } else { blocks[b].affordance.slot_mut(i, len) }
+            }
+            // SAFETY: a free slot is granted to no actor, so this process alone writes it.
+            Pixels::Shared { pool, .. } => unsafe { std::slice::from_raw_parts_mut(pool.slot_ptr(slot).add(at), len) },
+        }
+    }
+
     pub fn obs(&self, slot: u32) -> &[u8] {
-        let (b, i) = split(slot);
-        self.blocks[b].obs.slot(i, OBS_BYTES)
+        self.bytes(slot, 0, OBS_BYTES)
     }
 
     pub fn affordance(&self, slot: u32) -> &[u8] {
-        let (b, i) = split(slot);
-        self.blocks[b].affordance.slot(i, MAP_BYTES)
+        self.bytes(slot, OBS_BYTES, MAP_BYTES)
+    }
+
+    fn obs_mut(&mut self, slot: u32) -> &mut [u8] {
+        self.bytes_mut(slot, 0, OBS_BYTES)
+    }
+
+    fn affordance_mut(&mut self, slot: u32) -> &mut [u8] {
+        self.bytes_mut(slot, OBS_BYTES, MAP_BYTES)
     }
 
     pub fn scalars(&self, slot: u32) -> &Scalars {
-        let (b, i) = split(slot);
-        &self.blocks[b].scalars[i]
+        &self.scalars[slot as usize]
     }
 
     pub fn scalars_mut(&mut self, slot: u32) -> &mut Scalars {
-        let (b, i) = split(slot);
-        &mut self.blocks[b].scalars[i]
+        &mut self.scalars[slot as usize]
     }
 
     /// The stored tuple as it arrived; `_pad` is not kept and comes back as 0.
@@ -196,6 +292,12 @@ impl Arena {
 
     pub fn in_use(&self) -> usize {
         self.in_use
+    }
+
+    /// Slots neither stored nor granted.
+    #[cfg(test)]
+    pub fn free(&self) -> usize {
+        self.free.len()
     }
 }
 

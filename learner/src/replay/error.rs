@@ -25,6 +25,8 @@ pub enum ReplayError {
     AlreadyPatched(StepKey),
     /// An imported episode that breaks [`common::episode_file::EpisodeData::check`].
     InvalidEpisode(String),
+    /// A tuple's shared slot could not be taken (service::slots).
+    Slot(super::SlotError),
 }
 
 impl std::fmt::Display for ReplayError {
@@ -41,6 +43,7 @@ impl std::fmt::Display for ReplayError {
             Self::BadPatchFlags(k, fl) => write!(f, "{}: patch flags {fl:#x} carry neither or both resolutions", at(k)),
             Self::AlreadyPatched(k) => write!(f, "{}: long-term tuple already patched", at(k)),
             Self::InvalidEpisode(what) => write!(f, "invalid episode: {what}"),
+            Self::Slot(e) => write!(f, "{e}"),
         }
     }
 }

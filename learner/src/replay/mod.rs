@@ -1,7 +1,8 @@
 //! The learner's replay (reference §3.6): episodes in arrival order, in-progress ones included,
-//! with a capacity in steps enforced by dropping whole finished episodes, oldest first. Tuples
-//! are copied once, from the received body into [`arena`] slots; a long-term tuple sits in a
-//! side arena and is found from the step it is attached to.
+//! with a capacity in steps enforced by dropping whole finished episodes, oldest first. A tuple's
+//! pixels stay in the shared slot its actor wrote (service::slots), or a whole tuple is copied
+//! once into an [`arena`] slot; a long-term tuple sits in a side arena and is found from the step
+//! it is attached to.
 
 mod arena;
 mod error;
@@ -17,7 +18,46 @@ use common::episode_file::EpisodeData;
 use common::tuple::{flags, LabelPatch, LongTuple, ShortTuple, StepKey};
 
 use arena::{Arena, NONE};
+pub use arena::SlotError;
 pub use error::ReplayError;
+use common::service::{ArenaInfo, SlotPool};
+use common::tuple::SlotNote;
+
+/// How a tuple's pixels reach the replay: whole in the message (or from disk), or already in a
+/// shared slot the sending actor wrote (service::slots).
+#[derive(Clone, Copy)]
+pub enum Incoming<'a> {
+    Whole(&'a ShortTuple),
+    InSlot { actor: u32, note: &'a SlotNote },
+}
+
+impl Incoming<'_> {
+    fn key(&self) -> StepKey {
+        match self {
+            Self::Whole(t) => t.key,
+            Self::InSlot { note, .. } => note.key,
+        }
+    }
+    fn flags(&self) -> u32 {
+        match self {
+            Self::Whole(t) => t.flags,
+            Self::InSlot { note, .. } => note.scalars.flags,
+        }
+    }
+    pub fn is_first(&self) -> bool {
+        self.flags() & flags::IS_FIRST != 0
+    }
+    fn is_last(&self) -> bool {
+        self.flags() & flags::IS_LAST != 0
+    }
+    fn store(self, arena: &mut Arena) -> Result<u32, ReplayError> {
+        match self {
+            Self::Whole(t) => arena.put(t),
+            Self::InSlot { actor, note } => arena.adopt(actor, note),
+        }
+        .map_err(ReplayError::Slot)
+    }
+}
 pub use sample::{Batch, LongBatch};
 
 /// An episode: unique across actors and actor restarts.
@@ -90,53 +130,101 @@ impl Replay {
         }
     }
 
+    /// A replay whose pixels live in shared slots that `actors` actors fill: `slots` for short
+    /// and as many for long tuples (memory is used only for slots ever written).
+    pub fn with_shared_slots(capacity_steps: usize, slots: usize, actors: usize, generation: u64) -> anyhow::Result<Self> {
+        let mut r = Self::new(capacity_steps);
+        r.short = Arena::shared(SlotPool::create("lsi-replay-short", slots, actors, generation)?);
+        r.long = Arena::shared(SlotPool::create("lsi-replay-long", slots, actors, generation)?);
+        Ok(r)
+    }
+
+    /// What actors need to find the shared slots, if this replay has them.
+    pub fn arena_info(&self) -> Option<ArenaInfo> {
+        let (s, l) = (self.short.pool()?, self.long.pool()?);
+        Some(ArenaInfo {
+            pid: std::process::id(),
+            actors: s.actors() as u32,
+            generation: s.generation(),
+            short_fd: s.fd(),
+            long_fd: l.fd(),
+            short_slots: s.slots() as u64,
+            long_slots: l.slots() as u64,
+        })
+    }
+
+    /// Tops up every actor's grants of free shared slots; returns how many were granted.
+    pub fn grant(&mut self) -> usize {
+        self.short.grant() + self.long.grant()
+    }
+
     /// Stores a real step. IS_FIRST starts an episode; any other step must be the next one of an
     /// in-progress episode; IS_LAST finishes it.
     pub fn insert_short(&mut self, t: &ShortTuple) -> Result<(), ReplayError> {
-        let id = EpisodeId::of(t.key);
+        self.insert(Incoming::Whole(t))
+    }
+
+    /// [`Self::insert_short`] of a tuple whose pixels `actor` wrote into a shared slot.
+    pub fn insert(&mut self, t: Incoming<'_>) -> Result<(), ReplayError> {
+        let key = t.key();
+        let id = EpisodeId::of(key);
         if t.is_first() {
             if self.by_id.contains_key(&id) {
                 return Err(ReplayError::DuplicateEpisode(id));
             }
             self.make_room(1);
-            self.open(id, t.key.step);
-        } else {
-            let ep = self.episode(t.key)?;
-            if ep.finished {
-                return Err(ReplayError::EpisodeFinished(t.key));
-            }
-            let expected = ep.first_step as u64 + ep.len() as u64;
-            if t.key.step as u64 != expected {
-                return Err(ReplayError::OutOfOrder { key: t.key, expected });
-            }
-            self.make_room(1);
+            let slot = t.store(&mut self.short)?;
+            self.open(id, key.step);
+            return self.push_step(id, slot, t.is_last());
         }
-        self.push_step(id, t)
+        let ep = self.episode(key)?;
+        if ep.finished {
+            return Err(ReplayError::EpisodeFinished(key));
+        }
+        let expected = ep.first_step as u64 + ep.len() as u64;
+        if key.step as u64 != expected {
+            return Err(ReplayError::OutOfOrder { key, expected });
+        }
+        self.make_room(1);
+        let slot = t.store(&mut self.short)?;
+        self.push_step(id, slot, t.is_last())
     }
 
     /// Stores a step of an episode this replay never saw begin (the learner was restarted while
     /// the actor went on): it starts a fragment at this step, so no received step is dropped. The
     /// sampler marks the fragment's first step `is_first`, as at any seam.
     pub fn insert_short_fragment(&mut self, t: &ShortTuple) -> Result<(), ReplayError> {
-        let id = EpisodeId::of(t.key);
+        self.insert_fragment(Incoming::Whole(t))
+    }
+
+    pub fn insert_fragment(&mut self, t: Incoming<'_>) -> Result<(), ReplayError> {
+        let key = t.key();
+        let id = EpisodeId::of(key);
         if self.by_id.contains_key(&id) {
-            return self.insert_short(t);
+            return self.insert(t);
         }
         self.make_room(1);
-        self.open(id, t.key.step);
-        self.push_step(id, t)
+        let slot = t.store(&mut self.short)?;
+        self.open(id, key.step);
+        self.push_step(id, slot, t.is_last())
     }
 
     /// Attaches D′ to the stored step `key.step` and marks that step IS_ZOOMED.
     pub fn insert_long(&mut self, t: &LongTuple) -> Result<(), ReplayError> {
-        let ep = self.episode(t.key)?;
-        let i = ep.index(t.key).ok_or(ReplayError::UnknownStep(t.key))?;
+        self.insert_long_from(Incoming::Whole(long_as_short(t)))
+    }
+
+    /// [`Self::insert_long`] of a long tuple given through its short view.
+    pub fn insert_long_from(&mut self, t: Incoming<'_>) -> Result<(), ReplayError> {
+        let key = t.key();
+        let ep = self.episode(key)?;
+        let i = ep.index(key).ok_or(ReplayError::UnknownStep(key))?;
         if ep.long[i] != NONE {
-            return Err(ReplayError::DuplicateLong(t.key));
+            return Err(ReplayError::DuplicateLong(key));
         }
         let step_slot = ep.slots[i];
-        let slot = self.long.put(long_as_short(t));
-        self.episode_mut(t.key)?.long[i] = slot;
+        let slot = t.store(&mut self.long)?;
+        self.episode_mut(key)?.long[i] = slot;
         self.short.scalars_mut(step_slot).flags |= flags::IS_ZOOMED;
         Ok(())
     }
@@ -198,13 +286,13 @@ impl Replay {
         self.make_room(data.steps.len());
         self.open(id, first.step);
         for t in &data.steps {
-            let slot = self.short.put(t);
+            let slot = self.short.put(t).map_err(ReplayError::Slot)?;
             let ep = self.episode_mut(first)?;
             ep.slots.push(slot);
             ep.long.push(NONE);
         }
         for l in &data.long {
-            let slot = self.long.put(long_as_short(l));
+            let slot = self.long.put(long_as_short(l)).map_err(ReplayError::Slot)?;
             let ep = self.episode_mut(first)?;
             let i = ep.index(l.key).ok_or(ReplayError::UnknownStep(l.key))?;
             ep.long[i] = slot;
@@ -246,13 +334,13 @@ impl Replay {
         sum
     }
 
-    /// Copy `t` into storage as the next step of its (open) episode.
-    fn push_step(&mut self, id: EpisodeId, t: &ShortTuple) -> Result<(), ReplayError> {
-        let slot = self.short.put(t);
-        let ep = self.episode_mut(t.key)?;
+    /// Append the stored `slot` as the next step of the (open) episode `id`.
+    fn push_step(&mut self, id: EpisodeId, slot: u32, last: bool) -> Result<(), ReplayError> {
+        let order = self.by_id[&id];
+        let ep = self.episodes.get_mut(&order).expect("by_id and episodes agree");
         ep.slots.push(slot);
         ep.long.push(NONE);
-        if t.is_last() {
+        if last {
             ep.finished = true;
             self.finished.push(id);
         }

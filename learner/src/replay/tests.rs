@@ -3,6 +3,8 @@ use common::tuple::{flags, LabelPatch, LongTuple, ShortTuple, StepKey, JUMP_ACTI
 use rand::{rngs::StdRng, SeedableRng};
 
 use super::*;
+use common::service::{SlotPool, RING};
+use common::tuple::SlotNote;
 
 /// A step whose content says where it came from: reward = step, intrinsic = episode, and the
 /// first pixels repeat both, so a sampled step can be traced back.
@@ -309,4 +311,109 @@ fn reward_share_puts_a_rewarded_step_in_that_share_of_chunks() {
     assert!((0.23..0.31).contains(&share), "share 0.25 (plus the uniform rows that hit it): {share}");
     // Spread over places 1..15 in the chunk, not always the last.
     assert!(places[1..].iter().all(|&c| c > 20), "places {places:?}");
+}
+
+/// The actor's side of a shared slot, in this process: take the next grant of `actor`, write
+/// `t`'s pixels there and return the note the actor would send.
+fn write_in_slot(actor_view: &SlotPool, actor: u32, t: &ShortTuple) -> SlotNote {
+    let slot = actor_view.take(actor as usize).expect("a grant");
+    // SAFETY: granted to this actor alone; SLOT_BYTES long.
+    let dst = unsafe { std::slice::from_raw_parts_mut(actor_view.slot_ptr(slot), common::service::SLOT_BYTES) };
+    dst[..t.obs.len()].copy_from_slice(&t.obs);
+    dst[t.obs.len()..].copy_from_slice(&t.affordance);
+    SlotNote::of(t, actor_view.generation(), slot, common::tuple::checksum(dst))
+}
+
+fn shared(capacity: usize, slots: usize, actors: usize) -> (Replay, SlotPool, SlotPool) {
+    let mut r = Replay::with_shared_slots(capacity, slots, actors, 0xfeed).unwrap();
+    let info = r.arena_info().unwrap();
+    assert_eq!(info.pid, std::process::id());
+    // The actors' mappings, opened as an actor opens them: through /proc.
+    let open = |fd, n| SlotPool::open(info.pid, fd, n as usize, actors, info.generation).unwrap();
+    let (s, l) = (open(info.short_fd, info.short_slots), open(info.long_fd, info.long_slots));
+    assert!(r.grant() > 0);
+    (r, s, l)
+}
+
+#[test]
+fn tuples_written_into_shared_slots_equal_tuples_sent_whole() {
+    let (mut r, short, longs) = shared(1000, 2000, 2);
+    let mut whole = Replay::new(1000);
+    for actor in 0..2 {
+        for s in 0..40 {
+            let t = step(actor, 7 + actor as u64, s, 40);
+            whole.insert_short(&t).unwrap();
+            r.insert(Incoming::InSlot { actor, note: &write_in_slot(&short, actor, &t) }).unwrap();
+            if s % 10 == 3 {
+                let l = long(actor, 7 + actor as u64, s);
+                whole.insert_long(&l).unwrap();
+                let note = write_in_slot(&longs, actor, long_as_short(&l));
+                r.insert_long_from(Incoming::InSlot { actor, note: &note }).unwrap();
+            }
+            r.grant();
+        }
+    }
+    // A whole tuple (e.g. sent before the actor saw the announcement) lands in a free slot too.
+    whole.insert_short(&step(0, 99, 0, 1)).unwrap();
+    r.insert_short(&step(0, 99, 0, 1)).unwrap();
+    assert_eq!((r.num_steps(), r.num_episodes()), (81, 3));
+    assert_eq!(r.digest(), whole.digest());
+}
+
+#[test]
+fn a_dead_incarnations_unannounced_slots_are_freed_and_bad_notes_refused() {
+    let (mut r, short, _) = shared(1000, 2000, 1);
+    // The dead incarnation took two grants and never announced them.
+    let lost = [short.take(0).unwrap(), short.take(0).unwrap()];
+    let t0 = step(0, 1, 0, 3);
+    let note = write_in_slot(&short, 0, &t0);
+    assert!(!lost.contains(&note.slot));
+    r.insert(Incoming::InSlot { actor: 0, note: &note }).unwrap();
+    // Both went back to the free list: the top-up refills the ring, and every slot is again
+    // free, granted or stored.
+    assert_eq!(r.grant(), 3);
+    assert_eq!(r.short.free(), 2000 - RING - 1);
+
+    let t1 = step(0, 1, 1, 3);
+    let mut bad = write_in_slot(&short, 0, &t1);
+    bad.pixels_crc ^= 1;
+    let e = r.insert(Incoming::InSlot { actor: 0, note: &bad }).unwrap_err();
+    assert_eq!(e, ReplayError::Slot(SlotError::Checksum { slot: bad.slot }));
+    let e = r.insert(Incoming::InSlot { actor: 0, note: &SlotNote { generation: 1, ..bad } }).unwrap_err();
+    assert!(matches!(e, ReplayError::Slot(SlotError::Generation { got: 1, .. })), "{e}");
+    // A slot never granted to this actor (here: the one already refused and freed).
+    let e = r.insert(Incoming::InSlot { actor: 0, note: &write_in_slot_at(&short, bad.slot, &t1) }).unwrap_err();
+    assert_eq!(e, ReplayError::Slot(SlotError::NotGranted { actor: 0, slot: bad.slot }));
+    // Refused notes stored nothing: the episode goes on with the step sent again.
+    r.insert(Incoming::InSlot { actor: 0, note: &write_in_slot(&short, 0, &t1) }).unwrap();
+    assert_eq!(r.num_steps(), 2);
+    // A replay with its pixels in its own memory takes no notes.
+    let mut heap = Replay::new(10);
+    let e = heap.insert(Incoming::InSlot { actor: 0, note: &note }).unwrap_err();
+    assert_eq!(e, ReplayError::Slot(SlotError::NoSharedSlots));
+}
+
+fn write_in_slot_at(pool: &SlotPool, slot: u32, t: &ShortTuple) -> SlotNote {
+    // SAFETY: test only: nobody else writes this slot now.
+    let dst = unsafe { std::slice::from_raw_parts_mut(pool.slot_ptr(slot), common::service::SLOT_BYTES) };
+    dst[..t.obs.len()].copy_from_slice(&t.obs);
+    dst[t.obs.len()..].copy_from_slice(&t.affordance);
+    SlotNote::of(t, pool.generation(), slot, common::tuple::checksum(dst))
+}
+
+#[test]
+fn shared_slots_are_reused_after_eviction_and_never_run_out() {
+    // Room for 3 episodes of 50; 200 episodes pass through 400 slots.
+    let (mut r, short, _) = shared(150, 400, 1);
+    for e in 0..200u64 {
+        for s in 0..50 {
+            let t = step(0, e, s, 50);
+            r.insert(Incoming::InSlot { actor: 0, note: &write_in_slot(&short, 0, &t) }).unwrap();
+            r.grant();
+        }
+    }
+    assert_eq!(r.num_steps(), 150);
+    let mut want = Replay::new(150);
+    (197..200).for_each(|e| fill(&mut want, 0, e, 50, 0..50));
+    assert_eq!(r.digest(), want.digest());
 }
