@@ -9,3 +9,4 @@ pub mod shutdown;
 pub mod service;
 pub mod stats;
 pub mod metrics;
+pub mod stream;

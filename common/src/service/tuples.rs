@@ -67,6 +67,7 @@ impl Services {
             slots: None,
             scratch: bytemuck::allocation::zeroed_box(),
             warned_slots: false,
+            since_refresh: 0,
         })
     }
 
@@ -105,7 +106,11 @@ pub struct TupleSender {
     /// Where a short or long tuple is built before its pixels go into a slot.
     scratch: Box<ShortTuple>,
     warned_slots: bool,
+    since_refresh: u32,
 }
+
+/// Sends between two looks at the slot announcements while slots are mapped.
+const REFRESH_EVERY: u32 = 64;
 
 impl TupleSender {
     /// Build a body and deliver it; `fill` gets a zeroed body and may be called again if the first
@@ -138,7 +143,13 @@ impl TupleSender {
     fn use_slots<B: Body>(&mut self) -> bool {
         const _: () = assert!(std::mem::size_of::<ShortTuple>() == std::mem::size_of::<LongTuple>());
         matches!(B::KIND, TupleKind::Short | TupleKind::Long) && {
-            self.refresh_slots();
+            // A look at the announcements costs about what the note's send does: not every time
+            // once mapped (a send that fails looks every time, so a new learner is seen at once).
+            self.since_refresh += 1;
+            if self.slots.is_none() || self.since_refresh >= REFRESH_EVERY {
+                self.refresh_slots();
+                self.since_refresh = 0;
+            }
             self.slots.is_some()
         }
     }
@@ -209,6 +220,8 @@ impl TupleSender {
                     };
                     // SAFETY: the slot was granted to this actor alone and is SLOT_BYTES long.
                     let dst = unsafe { std::slice::from_raw_parts_mut(pool.slot_ptr(slot), SLOT_BYTES) };
+                    // A plain copy: the learner reads the slot next, from this core's cache (a
+                    // streaming copy sent it to memory and made the learner's CRC read slower).
                     dst[..OBS_BYTES].copy_from_slice(&t.obs);
                     dst[OBS_BYTES..].copy_from_slice(&t.affordance);
                     let crc = checksum(dst);
