@@ -1,7 +1,8 @@
 //! From received messages into the replay: sequence checks per actor incarnation (exactly once),
 //! then each tuple into the replay: kept in the shared slot it was written into, or copied once.
 
-use crate::replay::{Incoming, Replay, ReplayError};
+use crate::replay::{EpisodeId, Incoming, Replay, ReplayError};
+use std::time::{Duration, Instant};
 use common::stats::{LearnerStats, ReceivedFrom};
 use common::tuple::{DecodeError, Received, TupleHeader};
 
@@ -15,7 +16,14 @@ pub struct Ingest {
     /// nor allocates one per tuple.
     key: String,
     key_of: Option<(u32, u64)>,
+    /// Episodes left open by an actor that was restarted, and since when: they will get no more
+    /// steps once the dead incarnation's queued tuples are in ([`Self::truncate_abandoned`]).
+    abandoned: Vec<(Instant, Vec<EpisodeId>)>,
 }
+
+/// Longer than the dead incarnation's queue takes to drain (a restarted actor takes seconds to
+/// start, its predecessor's queue milliseconds to empty).
+const ABANDONED_AFTER: Duration = Duration::from_secs(5);
 
 impl Ingest {
     /// Short-term tuples received so far, from every actor.
@@ -31,6 +39,11 @@ impl Ingest {
             self.key_of = Some((h.actor, h.incarnation));
         }
         if !self.stats.from.contains_key(&self.key) {
+            // A new incarnation of an actor seen before: the old one's open episodes are over.
+            if self.stats.from.values().any(|f| f.actor == h.actor) {
+                let open: Vec<EpisodeId> = replay.in_progress().filter(|e| e.actor == h.actor).collect();
+                self.abandoned.push((Instant::now(), open));
+            }
             self.stats.from.insert(self.key.clone(), ReceivedFrom { actor: h.actor, ..Default::default() });
         }
         let from = self.stats.from.get_mut(&self.key).expect("inserted above");
@@ -79,6 +92,19 @@ impl Ingest {
         }
     }
 
+    /// Ends the episodes restarted actors left open, once their queues have drained: otherwise
+    /// they would hold their steps (and shared slots) for ever, since only finished episodes are
+    /// evicted.
+    pub fn truncate_abandoned(&mut self, replay: &mut Replay, now: Instant) {
+        self.abandoned.retain(|(since, ids)| {
+            let due = now.duration_since(*since) >= ABANDONED_AFTER;
+            if due {
+                ids.iter().for_each(|&id| replay.truncate(id));
+            }
+            !due
+        });
+    }
+
     fn insert_short(fragments: &mut u64, replay: &mut Replay, t: Incoming<'_>) -> Result<(), ReplayError> {
         match replay.insert(t) {
             // A learner restarted mid-episode: keep the rest of that episode as a fragment.
@@ -101,5 +127,37 @@ impl Ingest {
 
     pub fn total(&self) -> u64 {
         self.stats.from.values().map(|f| f.short + f.long + f.patch).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::tuple::{checksum, flags, ShortTuple, StepKey, TupleKind};
+
+    fn send(ingest: &mut Ingest, replay: &mut Replay, incarnation: u64, seq: u64, episode: u64, step: u32) {
+        let mut t: ShortTuple = bytemuck::Zeroable::zeroed();
+        t.key = StepKey { episode, actor: 3, step };
+        t.flags = if step == 0 { flags::IS_FIRST } else { 0 };
+        let body = bytemuck::bytes_of(&t);
+        let h = TupleHeader { kind: TupleKind::Short as u32, actor: 3, seq, incarnation, checksum: checksum(body), body_len: body.len() as u32 };
+        ingest.handle(&h, Ok(Received::Short(&t)), replay);
+    }
+
+    #[test]
+    fn a_restarted_actors_open_episode_is_ended_once_its_queue_has_drained() {
+        let (mut ingest, mut replay) = (Ingest::default(), Replay::new(1000));
+        (0..5).for_each(|s| send(&mut ingest, &mut replay, 1, s as u64, 10, s));
+        send(&mut ingest, &mut replay, 2, 0, 20, 0);
+        // The dead incarnation's last queued tuple still arrives after the new one's first.
+        send(&mut ingest, &mut replay, 1, 5, 10, 5);
+        let now = Instant::now();
+        ingest.truncate_abandoned(&mut replay, now);
+        assert_eq!(replay.in_progress().count(), 2, "too early: the old queue may still hold tuples");
+        ingest.truncate_abandoned(&mut replay, now + ABANDONED_AFTER);
+        let open: Vec<u64> = replay.in_progress().map(|e| e.episode).collect();
+        assert_eq!(open, vec![20], "the new incarnation's episode goes on");
+        assert_eq!(replay.take_finished().iter().map(|e| e.episode).collect::<Vec<_>>(), vec![10]);
+        assert_eq!((replay.num_steps(), ingest.stats.rejected_by_replay), (7, 0));
     }
 }

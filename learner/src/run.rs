@@ -142,7 +142,8 @@ pub fn serve(cli: Cli) -> Result<()> {
         if last_stats.elapsed() >= STATS_PERIOD {
             services.maybe_cleanup();
             weights.update_connections();
-            let replay = shared.replay.lock().expect("replay lock");
+            let mut replay = shared.replay.lock().expect("replay lock");
+            ingest.truncate_abandoned(&mut replay, Instant::now());
             fill_stats(&mut ingest, &replay, &shared, last_stats.elapsed(), &mut last_total);
             drop(replay);
             write_json(&stats_file, &ingest.stats)?;

@@ -314,6 +314,17 @@ impl Replay {
         self.episodes.values().map(|e| e.id)
     }
 
+    /// Ends an episode that will get no more steps (its actor died mid-episode): it is reported
+    /// by [`Self::take_finished`] and may be evicted like any finished one.
+    pub fn truncate(&mut self, id: EpisodeId) {
+        let Some(order) = self.by_id.get(&id) else { return };
+        let ep = self.episodes.get_mut(order).expect("by_id and episodes agree");
+        if !ep.finished {
+            ep.finished = true;
+            self.finished.push(id);
+        }
+    }
+
     /// The episodes still waiting for their IS_LAST step, in arrival order.
     pub fn in_progress(&self) -> impl Iterator<Item = EpisodeId> + '_ {
         self.episodes.values().filter(|e| !e.finished).map(|e| e.id)
