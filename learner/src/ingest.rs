@@ -12,6 +12,8 @@ pub struct Ingest {
     warned_bad: u64,
     /// Episodes begun mid-way (after a learner restart).
     pub fragments: u64,
+    /// Short and long tuples that came whole (their actor had not seen the slots yet).
+    pub whole: u64,
     /// The `stats.from` key of the last message's sender, kept so the hot path neither formats
     /// nor allocates one per tuple.
     key: String,
@@ -65,6 +67,7 @@ impl Ingest {
             }
             Ok(Received::Short(t)) => {
                 from.short += 1;
+                self.whole += 1;
                 Self::insert_short(&mut self.fragments, replay, Incoming::Whole(t))
             }
             Ok(Received::ShortInSlot(note)) => {
@@ -73,6 +76,7 @@ impl Ingest {
             }
             Ok(Received::Long(t)) => {
                 from.long += 1;
+                self.whole += 1;
                 replay.insert_long(t)
             }
             Ok(Received::LongInSlot(note)) => {

@@ -99,7 +99,8 @@ pub fn serve(cli: Cli) -> Result<()> {
     };
     tracing::info!(prefix = services.prefix(), actors = cfg.actor.count, torch_threads = cfg.learner.torch_threads, "learner serving");
 
-    let (mut last_log, mut last_stats, mut last_arena) = (Instant::now(), Instant::now(), Instant::now());
+    let (mut last_log, mut last_stats, mut last_arena) = (Instant::now(), Instant::now(), Instant::now() - ARENA_PERIOD);
+    let mut announced_at = 0;
     let mut last_total = 0;
     let mut idle_spins = 0u32;
     let mut was_waiting = false;
@@ -134,10 +135,11 @@ pub fn serve(cli: Cli) -> Result<()> {
             tracing::debug!(version = v, updates = version, bytes = blob.len(), "policy weights broadcast");
         }
         idle(&mut idle_spins, n);
-        // Often, so that a starting actor writes into the slots after a moment, not a second.
-        if let Some(a) = arena.as_ref().filter(|_| last_arena.elapsed() >= ARENA_PERIOD) {
+        // Often, so that a starting actor writes into the slots after a moment, not a second;
+        // at once when whole tuples arrive (some actor has not seen the announcement).
+        if let Some(a) = arena.as_ref().filter(|_| last_arena.elapsed() >= ARENA_PERIOD || ingest.whole != announced_at) {
             a.update_connections();
-            last_arena = Instant::now();
+            (last_arena, announced_at) = (Instant::now(), ingest.whole);
         }
         if last_stats.elapsed() >= STATS_PERIOD {
             services.maybe_cleanup();

@@ -190,6 +190,10 @@ fn cpu_share_sh_names_bad_input_and_measures_a_run_s_processes() {
     // A busy process started with the run dir, as the run's processes are: it is found and its CPU counted.
     std::fs::write(run.join("logs/learner.log"), "2026-12-18T00:00:00Z  INFO trained updates=5 env_steps=80 model_loss=\"1\"\n").unwrap();
     let mut busy = Command::new("python3").args(["-c", "while True: pass", "--run-dir"]).arg(&run).spawn().unwrap();
+    // A python3 shim (pyenv) is a chain of shell scripts before the interpreter: measure that.
+    let exe = format!("/proc/{}/exe", busy.id());
+    let is_python = || std::fs::read_link(&exe).ok().filter(|p| p.to_string_lossy().contains("python")).map(|_| ());
+    tests::wait_for("python3 to start", std::time::Duration::from_secs(30), is_python).unwrap();
     let (code, out, err) = deploy_script("cpu-share.sh", &[std::ffi::OsStr::new("--run-dir"), run.as_os_str(), "--seconds".as_ref(), "2".as_ref()]);
     busy.kill().unwrap();
     busy.wait().unwrap();

@@ -157,10 +157,12 @@ impl SlotPool {
         unsafe { self.map.as_mut_ptr().add(data + i as usize * SLOT_BYTES) }
     }
 
-    /// Grants the learner may still give `actor`.
+    /// Grants the learner may still give `actor`. Saturating: `taken` is written by another
+    /// process, and a corrupt value must not bring the learner down.
     pub fn room(&self, actor: usize) -> usize {
         let g = self.grants(actor);
-        RING - (g.given.load(Ordering::Relaxed) - g.taken.load(Ordering::Acquire)) as usize
+        let out = g.given.load(Ordering::Relaxed).saturating_sub(g.taken.load(Ordering::Acquire));
+        RING.saturating_sub(out.min(RING as u64) as usize)
     }
 
     /// The learner grants `slot` to `actor`; the caller checked [`Self::room`].
