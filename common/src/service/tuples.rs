@@ -65,7 +65,7 @@ impl Services {
             stats: SendStats::default(),
             arena,
             slots: None,
-            scratch: bytemuck::allocation::zeroed_box(),
+            scratch: None,
             warned_slots: false,
             since_refresh: 0,
         })
@@ -104,7 +104,7 @@ pub struct TupleSender {
     arena: Option<ArenaSubscriber>,
     slots: Option<ActorSlots>,
     /// Where a short or long tuple is built before its pixels go into a slot.
-    scratch: Box<ShortTuple>,
+    scratch: Option<Box<ShortTuple>>,
     warned_slots: bool,
     since_refresh: u32,
 }
@@ -117,10 +117,12 @@ impl TupleSender {
     /// attempt reached nobody. Returns once the learner has it queued.
     pub fn send_with<B: Body>(&mut self, mut fill: impl FnMut(&mut B)) -> Result<()> {
         if self.use_slots::<B>() {
-            let mut scratch = std::mem::replace(&mut self.scratch, bytemuck::allocation::zeroed_box());
+            // Reused, not reallocated: taken out only while `deliver_in_slot` borrows `self`.
+            let mut scratch = self.scratch.take().unwrap_or_else(bytemuck::allocation::zeroed_box);
+            bytemuck::bytes_of_mut(&mut *scratch).fill(0);
             fill(bytemuck::from_bytes_mut(&mut bytemuck::bytes_of_mut(&mut *scratch)[..std::mem::size_of::<B>()]));
             let r = self.deliver_in_slot(B::KIND == TupleKind::Long, &scratch);
-            self.scratch = scratch;
+            self.scratch = Some(scratch);
             return r;
         }
         // In place in shared memory: the full body travels on the service.
