@@ -22,6 +22,16 @@ pub struct Tasks {
     pub tasks: Option<String>,
 }
 
+#[derive(Debug, Clone, clap::Args)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    pub tasks: Tasks,
+    /// Which frames to score: the held-out ones, or the training ones (to tell under- from
+    /// over-fitting).
+    #[arg(long, value_enum, default_value = "heldout")]
+    pub split: crate::dataset::Split,
+}
+
 #[derive(Debug, clap::Subcommand)]
 pub enum Command {
     /// Random-agent frames (with the world's semantic maps) as MCAP under <run>/annotator/<task>/.
@@ -31,7 +41,7 @@ pub enum Command {
     /// Train the multimodal U-Net on the annotated frames of the given tasks (one model).
     Train(Tasks),
     /// Held-out MSE and peak agreement, and a PNG strip per task.
-    Eval(Tasks),
+    Eval(EvalArgs),
     /// collect, annotate, train and eval in a row.
     All(Tasks),
     /// Answer the actors' affordance requests over iceoryx2 (the default).
@@ -56,9 +66,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Collect(t) => crate::collect::collect(&cfg, &parse_tasks(&t, &cfg)?),
         Command::Annotate(t) => crate::annotate::annotate(&cfg, &parse_tasks(&t, &cfg)?),
         Command::Train(t) => crate::train::train(&cfg, &parse_tasks(&t, &cfg)?).map(|_| ()),
-        Command::Eval(t) => {
-            let tasks = if t.tasks.is_some() { parse_tasks(&t, &cfg)? } else { Vec::new() };
-            for m in crate::eval::eval(&cfg, &tasks)? {
+        Command::Eval(e) => {
+            let tasks = if e.tasks.tasks.is_some() { parse_tasks(&e.tasks, &cfg)? } else { Vec::new() };
+            for m in crate::eval::eval(&cfg, &tasks, e.split)? {
                 println!("{}", serde_json::to_string(&m)?);
             }
             Ok(())
@@ -68,7 +78,7 @@ pub fn run(cli: Cli) -> Result<()> {
             crate::collect::collect(&cfg, &tasks)?;
             crate::annotate::annotate(&cfg, &tasks)?;
             crate::train::train(&cfg, &tasks)?;
-            for m in crate::eval::eval(&cfg, &tasks)? {
+            for m in crate::eval::eval(&cfg, &tasks, crate::dataset::Split::Heldout)? {
                 println!("{}", serde_json::to_string(&m)?);
             }
             Ok(())

@@ -20,7 +20,7 @@ const META_SCHEMA: &str = r#"{"title":"lsi.AnnotatorFrame","type":"object","prop
 /// Log time of frame 0 of every file (2025-01-01), one frame per 50 ms.
 const EPOCH_NS: u64 = 1_735_689_600 * 1_000_000_000;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Split {
     Train,

@@ -16,6 +16,9 @@ use world::TaskKind;
 /// below 0.05) prefers nothing, so all of it is "top".
 pub const TOP_SHARE: f32 = 0.2;
 pub const FLAT_RANGE: f32 = 0.05;
+/// A target "in plain view" fills at least this share of the frame's pixels (the threshold of the
+/// annotation-quality test): a distant sheep of a few pixels is not.
+pub const IN_PLAIN_VIEW: f64 = 0.01;
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Metrics {
@@ -29,6 +32,11 @@ pub struct Metrics {
     pub peak_agreement_peaked: f64,
     /// Share of frames with the target in view whose U-Net peak is on a target pixel.
     pub unet_peak_on_target: f64,
+    /// Peak agreement over the non-flat frames whose target fills ≥ [`IN_PLAIN_VIEW`] of the frame.
+    #[serde(default)]
+    pub plain_view_frames: usize,
+    #[serde(default)]
+    pub peak_agreement_plain_view: f64,
 }
 
 /// Predicted maps [N, S, S] in batches.
@@ -51,6 +59,7 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor) -> Metrics {
     let s = pred.size()[1] as usize;
     let mse = pred.mse_loss(&set.targets, tch::Reduction::Mean).double_value(&[]);
     let (mut agree, mut peaked, mut agree_peaked, mut with_target, mut on_target) = (0, 0, 0, 0, 0);
+    let (mut plain, mut agree_plain) = (0, 0);
     for i in 0..set.len() {
         let p = Vec::<f32>::try_from(pred.get(i as i64).flatten(0, -1)).expect("f32 map");
         let a = Vec::<f32>::try_from(set.targets.get(i as i64).flatten(0, -1)).expect("f32 map");
@@ -66,7 +75,12 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor) -> Metrics {
         if let Some(sample) = set.samples.get(i) {
             let (w, h) = (sample.meta.width as usize, sample.meta.height as usize);
             let target = set.tasks[i].target_class();
-            if sample.semantic.contains(&target) {
+            let fill = sample.semantic.iter().filter(|&&c| c == target).count() as f64 / sample.semantic.len().max(1) as f64;
+            if !flat && fill >= IN_PLAIN_VIEW {
+                plain += 1;
+                agree_plain += hit as usize;
+            }
+            if fill > 0.0 {
                 with_target += 1;
                 let (fx, fy) = ((x * w + w / 2) / s, (y * h + h / 2) / s);
                 on_target += (sample.semantic[fy.min(h - 1) * w + fx.min(w - 1)] == target) as usize;
@@ -82,6 +96,8 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor) -> Metrics {
         peaked_frames: peaked,
         peak_agreement_peaked: share(agree_peaked, peaked),
         unet_peak_on_target: share(on_target, with_target),
+        plain_view_frames: plain,
+        peak_agreement_plain_view: share(agree_plain, plain),
     }
 }
 
@@ -131,26 +147,70 @@ pub fn strip_rows(set: &LabelledSet, n: usize) -> Vec<usize> {
     rows
 }
 
-/// The `eval` command: metrics.json and strip-<task>.png under <run>/annotator/eval.
-pub fn eval(cfg: &Config, tasks: &[TaskKind]) -> Result<Vec<Metrics>> {
+/// The `eval` command: metrics.json and strip-<task>.png under <run>/annotator/eval (for the
+/// training frames: metrics-train.json and strip-train-<task>.png).
+pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metrics>> {
     tch::set_num_threads(cfg.annotator.torch_threads as i32);
     let layout = Layout::new(&cfg.run.dir);
     let (model, ck) = train::load_model(&layout.unet_dir(), train::device(cfg))?
         .with_context(|| format!("no U-Net checkpoint under {}: run `annotator train` first", layout.unet_dir().display()))?;
     let tasks: Vec<TaskKind> = if tasks.is_empty() { ck.task_kinds() } else { tasks.to_vec() };
+    let prefix = if split == Split::Train { "train-" } else { "" };
     let mut all = Vec::new();
     let bar = crate::progress::bar(tasks.len() as u64, "eval");
     for task in tasks {
-        let set = LabelledSet::load(&layout, &[task], Split::Heldout, &model.net.cfg, true)?;
+        let set = LabelledSet::load(&layout, &[task], split, &model.net.cfg, true)?;
         let pred = predict_all(&model, &set, 64);
         let m = metrics(task.name(), &set, &pred);
-        write_strip(&layout.eval_dir().join(format!("strip-{task}.png")), &set, &pred, &strip_rows(&set, cfg.annotator.strip_frames))?;
-        tracing::info!(%task, frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, "held-out");
+        write_strip(&layout.eval_dir().join(format!("strip-{prefix}{task}.png")), &set, &pred, &strip_rows(&set, cfg.annotator.strip_frames))?;
+        tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, "evaluated");
         all.push(m);
         bar.inc(1);
     }
     bar.finish();
     std::fs::create_dir_all(layout.eval_dir())?;
-    std::fs::write(layout.eval_dir().join("metrics.json"), serde_json::to_vec_pretty(&all)?)?;
+    std::fs::write(layout.eval_dir().join(if split == Split::Train { "metrics-train.json" } else { "metrics.json" }), serde_json::to_vec_pretty(&all)?)?;
     Ok(all)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::{FrameMeta, Sample};
+    use crate::unet::UNetConfig;
+
+    /// A 32×32 frame whose target (a log) fills the square at (x0, y0) of side `side`, with an
+    /// annotation spot on it.
+    fn frame(i: u32, x0: usize, y0: usize, side: usize) -> (Sample, TaskKind, Vec<f32>) {
+        let n = 32;
+        let meta = FrameMeta { task: "log".into(), split: Split::Heldout, part: 0, index: i, seed: 1, step: i, width: n as u32, height: n as u32 };
+        let (mut semantic, mut map) = (vec![0u8; n * n], vec![0.02f32; n * n]);
+        for y in y0..y0 + side {
+            for x in x0..x0 + side {
+                semantic[y * n + x] = TaskKind::Log.target_class();
+                map[y * n + x] = 0.8;
+            }
+        }
+        (Sample { meta, rgb: vec![90; n * n * 3], semantic }, TaskKind::Log, map)
+    }
+
+    #[test]
+    fn agreement_is_split_by_how_much_of_the_frame_the_target_fills() {
+        let cfg = UNetConfig { input: 32, patch: 4, embed: 16, pixel: 0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 };
+        // A: a trunk of 10×10 px (10 % of the frame); B: a distant one of 2×2 (0.4 %); C: none.
+        let mut none = frame(2, 0, 0, 0);
+        none.2 = vec![0.02; 32 * 32];
+        let set = LabelledSet::from_parts(vec![frame(0, 4, 4, 10), frame(1, 24, 24, 2), none], &cfg, true);
+        // The U-Net peaks on A's trunk, misses B's (it peaks on A's spot there too), C anywhere.
+        let pred = Tensor::full([3, 32, 32], 0.1, (Kind::Float, tch::Device::Cpu));
+        for i in 0..3 {
+            let _ = pred.get(i).narrow(0, 8, 1).narrow(1, 8, 1).fill_(0.9);
+        }
+        let m = metrics("log", &set, &pred);
+        assert_eq!((m.frames, m.peaked_frames, m.plain_view_frames), (3, 2, 1));
+        assert!((m.peak_agreement - 2.0 / 3.0).abs() < 1e-9, "A and the flat C agree: {}", m.peak_agreement);
+        assert!((m.peak_agreement_peaked - 0.5).abs() < 1e-9);
+        assert!((m.peak_agreement_plain_view - 1.0).abs() < 1e-9);
+        assert!((m.unet_peak_on_target - 0.5).abs() < 1e-9);
+    }
 }

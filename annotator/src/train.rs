@@ -198,6 +198,28 @@ pub fn peak_loss(logits: &Tensor, targets: &Tensor) -> Tensor {
     (ce * &keep).sum(tch::Kind::Float) / keep.sum(tch::Kind::Float).clamp_min(1.0)
 }
 
+/// Frames [B, 3, S, S] (u8) and annotations [B, S, S], each pair cropped to its own random square
+/// of (1 − u · `zoom`) of the side at a random place, mirrored with probability ½, and resized
+/// back (bilinear) by one sampling grid, so the annotation stays on what it marks. Frames come
+/// back as floats in [0, 255], which [`unet::normalize`] takes as it takes u8.
+pub fn augment(x: &Tensor, y: &Tensor, zoom: f64, rng: &mut rand::rngs::StdRng) -> (Tensor, Tensor) {
+    use rand::Rng;
+    let (b, _, h, w) = x.size4().expect("[B, 3, S, S]");
+    let mut theta = Vec::with_capacity(6 * b as usize);
+    for _ in 0..b {
+        let s = 1.0 - zoom * rng.random::<f64>();
+        let flip = if rng.random_bool(0.5) { -1.0 } else { 1.0 };
+        let (tx, ty) = ((1.0 - s) * rng.random_range(-1.0..=1.0), (1.0 - s) * rng.random_range(-1.0..=1.0));
+        theta.extend_from_slice(&[(flip * s) as f32, 0.0, tx as f32, 0.0, s as f32, ty as f32]);
+    }
+    let theta = Tensor::from_slice(&theta).view([b, 2, 3]);
+    let grid = Tensor::affine_grid_generator(&theta, [b, 1, h, w], false);
+    // Bilinear (mode 0), border padding (1): a crop inside the frame never reads outside it.
+    let x = x.to_kind(tch::Kind::Float).grid_sampler(&grid, 0, 1, false);
+    let y = y.unsqueeze(1).grid_sampler(&grid, 0, 1, false).squeeze_dim(1);
+    (x, y)
+}
+
 /// One epoch of minibatch Adam; returns the mean pixel MSE (without the peak loss). `step0` and `total_steps` drive the decay.
 /// Batches follow [`epoch_batches`] with `a.train_positive_share` over `positive`
 /// ([`LabelledSet::non_flat`] of `set`, computed once for all epochs).
@@ -213,7 +235,9 @@ pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSe
         let i = Tensor::from_slice(idx);
         let mut x = set.images.index_select(0, &i);
         let mut y = set.targets.index_select(0, &i);
-        if rand::Rng::random_bool(rng, 0.5) {
+        if a.train_zoom > 0.0 {
+            (x, y) = augment(&x, &y, a.train_zoom, rng);
+        } else if rand::Rng::random_bool(rng, 0.5) {
             x = x.flip([3]);
             y = y.flip([2]);
         }
@@ -334,6 +358,22 @@ mod tests {
         // In a batch, the flat frame adds nothing.
         let both = (Tensor::cat(&[&on, &off], 0), Tensor::cat(&[&y, &flat], 0));
         assert!((l(&both.0, &both.1) - l(&on, &y)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn augmentation_moves_the_annotation_with_the_frame() {
+        tch::manual_seed(3);
+        let x = Tensor::randint(256, [6, 3, 16, 16], (tch::Kind::Uint8, Device::Cpu));
+        // An annotation that is the frame's red channel: after the same crop it must still be.
+        let y = x.select(1, 0).to_kind(tch::Kind::Float) / 255.0;
+        let (xa, ya) = augment(&x, &y, 0.5, &mut rng());
+        assert_eq!(xa.size(), [6, 3, 16, 16]);
+        assert_eq!(ya.size(), [6, 16, 16]);
+        let diff = (xa.select(1, 0) / 255.0 - &ya).abs().max().double_value(&[]);
+        assert!(diff < 1e-5, "annotation and frame sampled alike: {diff}");
+        assert!((xa.select(1, 0) - x.select(1, 0).to_kind(tch::Kind::Float)).abs().mean(tch::Kind::Float).double_value(&[]) > 1.0, "the frames were really moved");
+        // Zoom 0 would be the identity or a mirror; small crops stay inside the frame's values.
+        assert!(xa.min().double_value(&[]) >= 0.0 && xa.max().double_value(&[]) <= 255.0);
     }
 
     #[test]

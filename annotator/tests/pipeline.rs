@@ -29,7 +29,7 @@ fn collect_annotate_train_eval_and_resume() {
     let again = annotator::train::train(&cfg, &tasks).unwrap();
     assert_eq!(again.losses, ck.losses, "a finished training resumes as done");
 
-    let m = annotator::eval::eval(&cfg, &[]).unwrap();
+    let m = annotator::eval::eval(&cfg, &[], annotator::dataset::Split::Heldout).unwrap();
     assert_eq!(m.len(), 1);
     eprintln!("{m:?}");
     assert!(m[0].frames == 16 && m[0].mse < 0.05, "{m:?}");

@@ -22,6 +22,9 @@ pub struct UNetConfig {
     pub input: i64,
     pub patch: i64,
     pub embed: i64,
+    /// Channels of the full-resolution pixel path, 0 = none (checkpoints from before it have none).
+    #[serde(default)]
+    pub pixel: i64,
     pub depths: Vec<i64>,
     pub heads: Vec<i64>,
     pub window: i64,
@@ -35,6 +38,7 @@ impl UNetConfig {
             input: c.unet_input as i64,
             patch: c.unet_patch as i64,
             embed: c.unet_embed as i64,
+            pixel: c.unet_pixel as i64,
             depths: c.unet_depths.iter().map(|&d| d as i64).collect(),
             heads: c.unet_heads.iter().map(|&d| d as i64).collect(),
             window: c.unet_window as i64,
@@ -59,7 +63,36 @@ pub struct UNet {
     dec: Vec<Vec<SwinBlock>>,
     final_norm: nn::LayerNorm,
     final_expand: PatchExpand,
+    pixel: Option<PixelPath>,
     head: nn::Linear,
+}
+
+/// Two 3×3 convolutions on the input at full resolution, and a join of their features with the
+/// decoder's output: the Swin tokens see a 4×4 patch as one vector, so a target of a few pixels
+/// (a distant sheep, an ore block at 64×64) cannot place the map's peak inside its patch from the
+/// tokens alone.
+#[derive(Debug)]
+struct PixelPath {
+    conv1: nn::Conv2D,
+    conv2: nn::Conv2D,
+    join: nn::Linear,
+}
+
+impl PixelPath {
+    fn new(p: nn::Path, channels: i64, embed: i64) -> Self {
+        let c = nn::ConvConfig { padding: 1, ..Default::default() };
+        Self {
+            conv1: nn::conv2d(&p / "conv1", 3, channels, 3, c),
+            conv2: nn::conv2d(&p / "conv2", channels, channels, 3, c),
+            join: nn::linear(&p / "join", embed + channels, embed, Default::default()),
+        }
+    }
+
+    /// `images` [B, 3, S, S], `x` the decoder's output [B, S, S, C] → [B, S, S, C].
+    fn forward(&self, images: &Tensor, x: &Tensor) -> Tensor {
+        let f = self.conv2.forward(&self.conv1.forward(images).gelu("none")).gelu("none").permute([0, 2, 3, 1]);
+        self.join.forward(&Tensor::cat(&[x, &f], 3)).gelu("none")
+    }
 }
 
 impl UNet {
@@ -86,6 +119,7 @@ impl UNet {
             dec: (0..stages - 1).map(|s| blocks(p / "dec" / s, s)).collect(),
             final_norm: ln(p / "final_norm", cfg.embed),
             final_expand: PatchExpand::new(p / "final_expand", cfg.embed, cfg.patch, cfg.embed),
+            pixel: (cfg.pixel > 0).then(|| PixelPath::new(p / "pixel", cfg.pixel, cfg.embed)),
             head: nn::linear(p / "head", cfg.embed, 1, nn::LinearConfig { bias: false, ..Default::default() }),
         }
     }
@@ -124,7 +158,10 @@ impl UNet {
                 x = b.forward(&x);
             }
         }
-        let x = self.final_expand.forward(&self.final_norm.forward(&x));
+        let mut x = self.final_expand.forward(&self.final_norm.forward(&x));
+        if let Some(p) = &self.pixel {
+            x = p.forward(images, &x);
+        }
         self.head.forward(&x).squeeze_dim(3)
     }
 }

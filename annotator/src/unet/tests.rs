@@ -2,7 +2,7 @@ use super::*;
 use crate::text::tokenize;
 
 fn tiny() -> UNetConfig {
-    UNetConfig { input: 32, patch: 4, embed: 16, depths: vec![1, 1, 1], heads: vec![1, 2, 4], window: 4, text_dim: 16, max_tokens: 8 }
+    UNetConfig { input: 32, patch: 4, embed: 16, pixel: 0, depths: vec![1, 1, 1], heads: vec![1, 2, 4], window: 4, text_dim: 16, max_tokens: 8 }
 }
 
 fn ids(s: &str, b: i64) -> Tensor {
@@ -11,12 +11,14 @@ fn ids(s: &str, b: i64) -> Tensor {
 
 #[test]
 fn maps_have_the_input_size_and_lie_in_0_1() {
-    tch::manual_seed(0);
-    let m = Model::new(&tiny(), Device::Cpu);
-    let x = Tensor::randint(255, [3, 3, 32, 32], (Kind::Uint8, Device::Cpu));
-    let y = m.predict(&x, &ids("Cut a tree.", 3));
-    assert_eq!(y.size(), [3, 32, 32]);
-    assert!(y.min().double_value(&[]) > 0.0 && y.max().double_value(&[]) < 1.0);
+    for pixel in [0, 4] {
+        tch::manual_seed(0);
+        let m = Model::new(&UNetConfig { pixel, ..tiny() }, Device::Cpu);
+        let x = Tensor::randint(255, [3, 3, 32, 32], (Kind::Uint8, Device::Cpu));
+        let y = m.predict(&x, &ids("Cut a tree.", 3));
+        assert_eq!(y.size(), [3, 32, 32], "pixel path {pixel}");
+        assert!(y.min().double_value(&[]) > 0.0 && y.max().double_value(&[]) < 1.0, "pixel path {pixel}");
+    }
 }
 
 /// The reference's TIA, for contrast: one text query broadcast to every token; keys and values are

@@ -78,6 +78,10 @@ pub struct AnnotatorConfig {
     pub unet_patch: usize,
     /// Channels C of the first stage (paper: 96); doubles at each patch merging.
     pub unet_embed: usize,
+    /// Channels of a full-resolution path of two 3×3 convolutions on the input pixels, joined with
+    /// the decoder's output before the head (not in the paper: its Swin-Unet sees pixels only in
+    /// patches). 0 = none, the paper's network.
+    pub unet_pixel: usize,
     /// Swin blocks per encoder stage; the last stage is the bottleneck. Decoder mirrors them.
     pub unet_depths: Vec<usize>,
     /// Attention heads per stage.
@@ -104,6 +108,11 @@ pub struct AnnotatorConfig {
     /// half of a non-flat annotation and the softmax of the U-Net's logits over the pixels
     /// (`train::peak_loss`). 0 = the reference's plain MSE.
     pub train_peak_loss: f64,
+    /// Training augmentation beside the flips: each frame is cropped to a random square of
+    /// (1 − u · train_zoom) of its side (u uniform in [0, 1)) at a random place and resized back,
+    /// its annotation alike: the zoom of walking toward a place, and shifts by parts of a patch.
+    /// 0 = flips only.
+    pub train_zoom: f64,
     /// libtorch intra-op threads for train/eval/serve. Above 1, run with OMP_WAIT_POLICY=PASSIVE on
     /// a shared machine: spinning OpenMP threads collapse throughput 5–10× (docs/annotator.md).
     pub torch_threads: usize,
@@ -150,6 +159,7 @@ impl Default for AnnotatorConfig {
             unet_input: 64,
             unet_patch: 4,
             unet_embed: 32,
+            unet_pixel: 0,
             unet_depths: vec![2, 2, 2],
             unet_heads: vec![2, 4, 8],
             unet_window: 4,
@@ -161,6 +171,7 @@ impl Default for AnnotatorConfig {
             train_seed: 1234,
             train_positive_share: 0.0,
             train_peak_loss: 0.0,
+            train_zoom: 0.0,
             torch_threads: 1,
             strip_frames: 6,
             serve_max_batch: 32,
@@ -246,6 +257,9 @@ impl AnnotatorConfig {
                 return bad("unet_heads", format!("{:?}", self.unet_heads), "each divides its stage's channels unet_embed·2^stage");
             }
         }
+        if self.unet_pixel > 256 {
+            return bad("unet_pixel", self.unet_pixel.to_string(), "0 (none) to 256 channels");
+        }
         if self.unet_window == 0 || self.text_dim == 0 || self.text_max_tokens == 0 || self.batch == 0 {
             return bad("unet_window/text_dim/text_max_tokens/batch", "0".into(), "at least 1");
         }
@@ -254,6 +268,9 @@ impl AnnotatorConfig {
         }
         if !(self.train_peak_loss >= 0.0 && self.train_peak_loss <= 100.0) {
             return bad("train_peak_loss", self.train_peak_loss.to_string(), "in [0, 100] (0 = plain MSE)");
+        }
+        if !(self.train_zoom >= 0.0 && self.train_zoom <= 0.9) {
+            return bad("train_zoom", self.train_zoom.to_string(), "in [0, 0.9] (0 = flips only)");
         }
         if !(self.lr > 0.0 && self.lr < 1.0) {
             return bad("lr", self.lr.to_string(), "in (0, 1)");
