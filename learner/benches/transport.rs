@@ -2,7 +2,7 @@
 //! iceoryx2 (this project's transport) against a Unix-domain-socket transport of the same bytes, in
 //! one run, with the receiving (learner) process's CPU time for each.
 //!
-//!   cargo bench -p learner --bench transport [-- --tuples 20000]
+//!   cargo bench -p learner --bench transport [-- --tuples 100000]
 //!
 //! The bench re-executes itself as the sender processes (LSI_BENCH_ROLE=sender), so every figure
 //! crosses a real process boundary. `iceoryx2` is the system's path: the senders write pixels into
@@ -27,7 +27,7 @@ fn main() {
     if std::env::var("LSI_BENCH_ROLE").as_deref() == Ok("sender") {
         return sender(&args);
     }
-    let tuples: usize = arg(&args, "--tuples").unwrap_or(20_000);
+    let tuples: usize = arg(&args, "--tuples").unwrap_or(100_000);
     println!("| transport | senders | tuples/s | MB/s | learner CPU (% of one core) | learner CPU µs/tuple |");
     println!("|---|---|---|---|---|---|");
     let mut rows = Vec::new();
@@ -72,10 +72,20 @@ struct Result {
     rate: f64,
 }
 
-fn cpu_seconds() -> f64 {
+fn rusage() -> libc::rusage {
     // SAFETY: getrusage fills a plain struct.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
     unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    ru
+}
+
+/// Minor page faults of this process so far (first touches of a page in its own page tables).
+fn minor_faults() -> i64 {
+    rusage().ru_minflt
+}
+
+fn cpu_seconds() -> f64 {
+    let ru = rusage();
     let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     tv(ru.ru_utime) + tv(ru.ru_stime)
 }
@@ -92,7 +102,33 @@ fn transport_cfg() -> TransportConfig {
     }
 }
 
-fn spawn_senders(transport: &str, n: usize, per: usize, prefix: &str) -> Vec<Child> {
+/// A file beside the bench's others, named after the run (`stem`) and `what`.
+fn sync_file(stem: &str, what: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("{stem}.{what}"))
+}
+
+/// Senders start together, once all of them are set up: a process's start (the binary links
+/// libtorch, whose static initialisation takes a few hundred ms of CPU) would otherwise overlap
+/// the others' timed sends on 2 cores. Returns when every sender is ready, having said "go".
+fn start_together(stem: &str, n: usize) {
+    let t0 = Instant::now();
+    while (0..n).any(|id| !sync_file(stem, &format!("ready.{id}")).exists()) {
+        assert!(t0.elapsed() < Duration::from_secs(60), "senders not ready after 60 s");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    (0..n).for_each(|id| std::fs::remove_file(sync_file(stem, &format!("ready.{id}"))).unwrap());
+    std::fs::write(sync_file(stem, "go"), b"").unwrap();
+}
+
+/// The sender's side of [`start_together`].
+fn ready_and_wait(stem: &str, id: u32) {
+    std::fs::write(sync_file(stem, &format!("ready.{id}")), b"").unwrap();
+    while !sync_file(stem, "go").exists() {
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+fn spawn_senders(transport: &str, n: usize, per: usize, prefix: &str, stem: &str) -> Vec<Child> {
     (0..n)
         .map(|id| {
             // LSI_BENCH_PERF=1 profiles each sender with `perf record` (for finding where it spends).
@@ -105,17 +141,23 @@ fn spawn_senders(transport: &str, n: usize, per: usize, prefix: &str) -> Vec<Chi
                 Command::new(&exe)
             };
             c.env("LSI_BENCH_ROLE", "sender")
-                .args(["--transport", transport, "--id", &id.to_string(), "--count", &per.to_string(), "--prefix", prefix, "--n", &n.to_string()])
+                .args(["--transport", transport, "--id", &id.to_string(), "--count", &per.to_string(), "--prefix", prefix, "--n", &n.to_string(), "--sync", stem])
                 .spawn()
                 .expect("spawn sender")
         })
         .collect()
 }
 
+/// Slots of the shared pool with `n` senders: the replay, every ring's grants and some room.
+fn pool_slots(n: usize) -> usize {
+    REPLAY_CAPACITY + n * common::service::RING + 4096
+}
+
 fn run(transport: &str, n: usize, total: usize) -> Result {
-    // The replay is filled first, so the timed part is a long-running learner's steady state
-    // (slots recycled) rather than first-touch page faults.
-    let warmup = REPLAY_CAPACITY;
+    // Untimed first: every slot of the pool written once and then the replay filled again, so the
+    // timed part is a long-running learner's steady state rather than first touches of pages
+    // (a page fault each in the writer's page tables: the senders' 4 per slot, the heap's).
+    let warmup = pool_slots(n) + REPLAY_CAPACITY;
     let per = (total + warmup) / n;
     let prefix = format!("bench-{}-{transport}-{n}", std::process::id());
     let mut replay = Replay::new(REPLAY_CAPACITY);
@@ -130,7 +172,7 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
             let services = Services::new("bench-learner", &prefix, n, &transport_cfg()).unwrap();
             // As the learner does (run.rs): slots granted and announced before the subscriber.
             let arena = (transport == "iceoryx2").then(|| {
-                let slots = REPLAY_CAPACITY + n * common::service::RING + 4096;
+                let slots = pool_slots(n);
                 replay = Replay::with_shared_slots(REPLAY_CAPACITY, slots, n, 0x5107).unwrap();
                 replay.grant();
                 let p = services.arena_publisher().unwrap();
@@ -139,7 +181,8 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
             });
             let mut rx = services.tuple_receiver().unwrap();
             let mut spins = 0;
-            children = spawn_senders(transport, n, per, &prefix);
+            children = spawn_senders(transport, n, per, &prefix, &prefix);
+            start_together(&prefix, n);
             let mut last_update = Instant::now();
             while got < expected {
                 let k = rx
@@ -171,8 +214,9 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
             let path = std::env::temp_dir().join(format!("{prefix}.sock"));
             let _ = std::fs::remove_file(&path);
             let listener = UnixListener::bind(&path).unwrap();
-            children = spawn_senders(transport, n, per, &path.display().to_string());
+            children = spawn_senders(transport, n, per, &path.display().to_string(), &prefix);
             let mut conns: Vec<Conn> = (0..n).map(|_| Conn::new(listener.accept().unwrap().0)).collect();
+            start_together(&prefix, n);
             let mut fds: Vec<libc::pollfd> = conns.iter().map(|c| libc::pollfd { fd: c.fd(), events: libc::POLLIN, revents: 0 }).collect();
             while got < expected {
                 // SAFETY: fds is a valid array of pollfd.
@@ -197,6 +241,7 @@ fn run(transport: &str, n: usize, total: usize) -> Result {
     for c in &mut children {
         c.wait().unwrap();
     }
+    let _ = std::fs::remove_file(sync_file(&prefix, "go"));
     assert_eq!(got, expected);
     let count = got - timed_from;
     // A sender that starts late sends whole tuples until the announcement reaches it.
@@ -273,16 +318,25 @@ fn sender(args: &[String]) {
     if s("--transport").starts_with("iceoryx2") {
         let services = Services::new(&format!("bench-actor-{id}"), &s("--prefix"), n, &transport_cfg()).unwrap();
         let mut tx = services.tuple_sender(id, 1, Shutdown::manual()).unwrap();
+        ready_and_wait(&s("--sync"), id);
         let t0 = Instant::now();
+        // About where the learner's timed part begins: its warm-up shared by the senders.
+        let timed_from = (pool_slots(n) + REPLAY_CAPACITY) / n;
+        let mut before = 0;
         for i in 0..count {
+            if i == timed_from {
+                before = minor_faults();
+            }
             next(&mut t, i);
             tx.send(&t).unwrap();
         }
         if std::env::var("LSI_BENCH_DEBUG").is_ok() {
-            eprintln!("sender {id}: {:.1} µs/tuple, {} retries", t0.elapsed().as_secs_f64() * 1e6 / count as f64, tx.stats.retries);
+            let timed = minor_faults() - before;
+            eprintln!("sender {id}: {:.1} µs/tuple, {} retries, {before} minor page faults before the timed part, {timed} in it", t0.elapsed().as_secs_f64() * 1e6 / count as f64, tx.stats.retries);
         }
     } else {
         let mut sock = UnixStream::connect(s("--prefix")).unwrap();
+        ready_and_wait(&s("--sync"), id);
         let mut msg = vec![0u8; HDR + BODY];
         for i in 0..count {
             next(&mut t, i);

@@ -11,6 +11,8 @@ use std::collections::VecDeque;
 
 /// Marks "no slot", e.g. a step without a long-term tuple.
 pub const NONE: u32 = u32::MAX;
+/// A shared slot that no actor has written (or that the learner wrote last).
+const NO_WRITER: u16 = u16::MAX;
 /// Slots per block: 16 MiB of pixels, allocated zeroed so untouched pages cost nothing.
 const BLOCK: usize = 1024;
 
@@ -50,9 +52,15 @@ impl Block {
 
 /// Where the pixels live: blocks of this process's memory, or the learner's shared slots that
 /// actors write into (service::slots), with the order each actor was granted slots in.
+///
+/// A freed shared slot goes back to the actor that wrote it: a process's first touch of each
+/// page of the pool is a page fault in its own page tables (4 per slot), so slots passed between
+/// actors at random cost every write 4 faults until each actor has touched the whole pool (the
+/// transport bench measured 4–5.5 faults per tuple with 2 and 4 senders); kept per actor, each
+/// one touches its own share once.
 enum Pixels {
     Heap(Vec<Block>),
-    Shared { pool: SlotPool, granted: Vec<VecDeque<u32>> },
+    Shared { pool: SlotPool, granted: Vec<VecDeque<u32>>, writer: Vec<u16>, own_free: Vec<Vec<u32>> },
 }
 
 /// Why a slot note was refused; its slot goes back to the free list.
@@ -75,6 +83,7 @@ pub enum SlotError {
 pub struct Arena {
     pixels: Pixels,
     scalars: Vec<Scalars>,
+    /// Free slots of the heap, or free shared slots that no actor wrote last.
     free: Vec<u32>,
     in_use: usize,
 }
@@ -94,8 +103,10 @@ impl Arena {
     pub fn shared(pool: SlotPool) -> Self {
         let n = pool.slots();
         let granted = (0..pool.actors()).map(|_| VecDeque::new()).collect();
+        let own_free = (0..pool.actors()).map(|_| Vec::new()).collect();
+        let pixels = Pixels::Shared { pool, granted, writer: vec![NO_WRITER; n], own_free };
         // Lowest slots first, so the pages in use stay together.
-        Self { pixels: Pixels::Shared { pool, granted }, scalars: vec![Scalars::default(); n], free: (0..n as u32).rev().collect(), in_use: 0 }
+        Self { pixels, scalars: vec![Scalars::default(); n], free: (0..n as u32).rev().collect(), in_use: 0 }
     }
 
     pub fn pool(&self) -> Option<&SlotPool> {
@@ -108,6 +119,11 @@ impl Arena {
     fn take_free(&mut self) -> Result<u32, SlotError> {
         if let Some(s) = self.free.pop() {
             return Ok(s);
+        }
+        if let Pixels::Shared { own_free, .. } = &mut self.pixels {
+            if let Some(s) = steal(own_free, usize::MAX) {
+                return Ok(s);
+            }
         }
         match &mut self.pixels {
             Pixels::Heap(blocks) => {
@@ -125,6 +141,9 @@ impl Arena {
     pub fn put(&mut self, t: &ShortTuple) -> Result<u32, SlotError> {
         let slot = self.take_free()?;
         self.in_use += 1;
+        if let Pixels::Shared { writer, .. } = &mut self.pixels {
+            writer[slot as usize] = NO_WRITER;
+        }
         stream_copy(self.obs_mut(slot), &t.obs);
         stream_copy(self.affordance_mut(slot), &t.affordance);
         self.scalars[slot as usize] = Scalars::of(t);
@@ -134,15 +153,18 @@ impl Arena {
     /// Keeps the slot an actor wrote and announced with `note`, once its pixels check out. Slots
     /// granted to `actor` before it were taken by a dead incarnation and never announced: freed.
     pub fn adopt(&mut self, actor: u32, note: &SlotNote) -> Result<u32, SlotError> {
-        let Pixels::Shared { pool, granted } = &mut self.pixels else { return Err(SlotError::NoSharedSlots) };
+        let Pixels::Shared { pool, granted, writer, own_free } = &mut self.pixels else { return Err(SlotError::NoSharedSlots) };
         if note.generation != pool.generation() {
             return Err(SlotError::Generation { got: note.generation, want: pool.generation() });
         }
         let slot = note.slot;
         let queue = granted.get_mut(actor as usize).ok_or(SlotError::NotGranted { actor, slot })?;
         let at = queue.iter().position(|&s| s == slot).ok_or(SlotError::NotGranted { actor, slot })?;
-        self.free.extend(queue.drain(..at));
+        for gap in queue.drain(..at) {
+            push_free(&mut self.free, own_free, writer, gap);
+        }
         queue.pop_front();
+        writer[slot as usize] = actor as u16;
         self.in_use += 1;
         // SAFETY: granted to this actor, which wrote it before its note and never touches it again.
         let bytes = unsafe { std::slice::from_raw_parts(pool.slot_ptr(slot), SLOT_BYTES) };
@@ -157,11 +179,12 @@ impl Arena {
 
     /// Fills every actor's grant ring from the free slots; returns how many it granted.
     pub fn grant(&mut self) -> usize {
-        let Pixels::Shared { pool, granted } = &mut self.pixels else { return 0 };
+        let Pixels::Shared { pool, granted, own_free, .. } = &mut self.pixels else { return 0 };
         let mut n = 0;
         for (actor, queue) in granted.iter_mut().enumerate() {
             for _ in 0..pool.room(actor) {
-                let Some(slot) = self.free.pop() else { return n };
+                // Its own slots first, then unwritten ones, then another actor's.
+                let Some(slot) = own_free[actor].pop().or_else(|| self.free.pop()).or_else(|| steal(own_free, actor)) else { return n };
                 pool.give(actor, slot);
                 queue.push_back(slot);
                 n += 1;
@@ -172,7 +195,10 @@ impl Arena {
 
     pub fn release(&mut self, slot: u32) {
         self.in_use -= 1;
-        self.free.push(slot);
+        match &mut self.pixels {
+            Pixels::Heap(_) => self.free.push(slot),
+            Pixels::Shared { writer, own_free, .. } => push_free(&mut self.free, own_free, writer, slot),
+        }
     }
 
     fn bytes(&self, slot: u32, at: usize, len: usize) -> &[u8] {
@@ -238,6 +264,29 @@ impl Arena {
     /// Slots neither stored nor granted.
     #[cfg(test)]
     pub fn free(&self) -> usize {
-        self.free.len()
+        self.free.len() + if let Pixels::Shared { own_free, .. } = &self.pixels { own_free.iter().map(Vec::len).sum() } else { 0 }
     }
+
+    /// The actor that wrote a shared slot last, if one did.
+    #[cfg(test)]
+    pub fn writer(&self, slot: u32) -> Option<u32> {
+        match &self.pixels {
+            Pixels::Shared { writer, .. } => Some(writer[slot as usize]).filter(|&w| w != NO_WRITER).map(u32::from),
+            Pixels::Heap(_) => None,
+        }
+    }
+}
+
+/// A free shared slot goes to the list of the actor that wrote it last, or to the unwritten ones.
+fn push_free(free: &mut Vec<u32>, own_free: &mut [Vec<u32>], writer: &[u16], slot: u32) {
+    match writer[slot as usize] {
+        NO_WRITER => free.push(slot),
+        w => own_free[w as usize].push(slot),
+    }
+}
+
+/// A free slot from the longest list of an actor other than `not`.
+fn steal(own_free: &mut [Vec<u32>], not: usize) -> Option<u32> {
+    let (_, list) = own_free.iter_mut().enumerate().filter(|(a, l)| *a != not && !l.is_empty()).max_by_key(|(_, l)| l.len())?;
+    list.pop()
 }

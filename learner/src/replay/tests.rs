@@ -417,3 +417,40 @@ fn shared_slots_are_reused_after_eviction_and_never_run_out() {
     (197..200).for_each(|e| fill(&mut want, 0, e, 50, 0..50));
     assert_eq!(r.digest(), want.digest());
 }
+
+#[test]
+fn freed_shared_slots_go_back_to_their_writer_and_are_lent_when_it_stops() {
+    // Two actors, room for 6 episodes of 50; the pool holds the grants and 100 more.
+    let slots = 300 + 2 * RING + 100;
+    let (mut r, short, _) = shared(300, slots, 2);
+    let write = |r: &mut Replay, actor: u32, e: u64, s: u32| {
+        let slot = short.take(actor as usize).expect("a grant");
+        let last = r.short.writer(slot);
+        let t = step(actor, e, s, 50);
+        r.insert(Incoming::InSlot { actor, note: &write_in_slot_at(&short, slot, &t) }).unwrap();
+        r.grant();
+        last
+    };
+    // Both send: every slot an actor gets was last written by itself or by nobody, so it
+    // touches only its own share of the pool's pages.
+    for e in 0..40u64 {
+        for s in 0..50 {
+            for actor in 0..2 {
+                let last = write(&mut r, actor, 2 * e + actor as u64, s);
+                assert!(last.is_none() || last == Some(actor), "actor {actor} got a slot of {last:?}");
+            }
+        }
+    }
+    // Actor 1 stops: actor 0 goes on with slots actor 1 wrote once its own and the unwritten run out.
+    let mut lent = 0;
+    for e in 0..40u64 {
+        for s in 0..50 {
+            lent += (write(&mut r, 0, 1000 + e, s) == Some(1)) as usize;
+        }
+    }
+    assert!(lent > 0, "actor 1's freed slots were never lent");
+    assert_eq!(r.num_steps(), 300);
+    let mut want = Replay::new(300);
+    (1034..1040).for_each(|e| fill(&mut want, 0, e, 50, 0..50));
+    assert_eq!(r.digest(), want.digest());
+}
