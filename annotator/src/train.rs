@@ -1,6 +1,7 @@
 //! Training the multimodal U-Net on (frame, instruction, annotation) tuples (paper §3.2.2): pixel
 //! MSE on the sigmoid map, as the reference; Adam with cosine decay instead of the reference's SGD
-//! (docs/annotator.md), horizontal flips. One checkpoint per epoch, so `train` resumes.
+//! (docs/annotator.md), horizontal flips and (`train_zoom`) random crops. One checkpoint per epoch, so
+//! `train` resumes.
 
 use crate::dataset::{self, Layout, Sample, Split};
 use crate::progress;
