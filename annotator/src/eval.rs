@@ -155,7 +155,10 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
     let (model, ck) = train::load_model(&layout.unet_dir(), train::device(cfg))?
         .with_context(|| format!("no U-Net checkpoint under {}: run `annotator train` first", layout.unet_dir().display()))?;
     let tasks: Vec<TaskKind> = if tasks.is_empty() { ck.task_kinds() } else { tasks.to_vec() };
-    let prefix = if split == Split::Train { "train-" } else { "" };
+    let (prefix, metrics_file) = match split {
+        Split::Train => ("train-", "metrics-train.json"),
+        Split::Heldout => ("", "metrics.json"),
+    };
     let mut all = Vec::new();
     let bar = crate::progress::bar(tasks.len() as u64, "eval");
     for task in tasks {
@@ -169,7 +172,7 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
     }
     bar.finish();
     std::fs::create_dir_all(layout.eval_dir())?;
-    std::fs::write(layout.eval_dir().join(if split == Split::Train { "metrics-train.json" } else { "metrics.json" }), serde_json::to_vec_pretty(&all)?)?;
+    std::fs::write(layout.eval_dir().join(metrics_file), serde_json::to_vec_pretty(&all)?)?;
     Ok(all)
 }
 

@@ -153,11 +153,15 @@ fn pool_slots(n: usize) -> usize {
     REPLAY_CAPACITY + n * common::service::RING + 4096
 }
 
+/// Untimed tuples before the timed part: every slot of the pool written once and then the replay
+/// filled again, so the timed part is a long-running learner's steady state rather than first
+/// touches of pages (a page fault each in the writer's page tables: the senders' 4 per slot).
+fn warmup(n: usize) -> usize {
+    pool_slots(n) + REPLAY_CAPACITY
+}
+
 fn run(transport: &str, n: usize, total: usize) -> Result {
-    // Untimed first: every slot of the pool written once and then the replay filled again, so the
-    // timed part is a long-running learner's steady state rather than first touches of pages
-    // (a page fault each in the writer's page tables: the senders' 4 per slot, the heap's).
-    let warmup = pool_slots(n) + REPLAY_CAPACITY;
+    let warmup = warmup(n);
     let per = (total + warmup) / n;
     let prefix = format!("bench-{}-{transport}-{n}", std::process::id());
     let mut replay = Replay::new(REPLAY_CAPACITY);
@@ -321,7 +325,7 @@ fn sender(args: &[String]) {
         ready_and_wait(&s("--sync"), id);
         let t0 = Instant::now();
         // About where the learner's timed part begins: its warm-up shared by the senders.
-        let timed_from = (pool_slots(n) + REPLAY_CAPACITY) / n;
+        let timed_from = warmup(n) / n;
         let mut before = 0;
         for i in 0..count {
             if i == timed_from {

@@ -56,7 +56,7 @@ impl Block {
 /// A freed shared slot goes back to the actor that wrote it: a process's first touch of each
 /// page of the pool is a page fault in its own page tables (4 per slot), so slots passed between
 /// actors at random cost every write 4 faults until each actor has touched the whole pool (the
-/// transport bench measured 4–5.5 faults per tuple with 2 and 4 senders); kept per actor, each
+/// transport bench measured 3.3–5.5 faults per tuple with 2 and 4 senders); kept per actor, each
 /// one touches its own share once.
 enum Pixels {
     Heap(Vec<Block>),
