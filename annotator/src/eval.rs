@@ -37,6 +37,12 @@ pub struct Metrics {
     pub plain_view_frames: usize,
     #[serde(default)]
     pub peak_agreement_plain_view: f64,
+    /// Of the non-flat frames whose U-Net peak misses the top region: the share whose peak is
+    /// still on a target pixel, and the share within one patch (4 px at 64×64) of the region.
+    #[serde(default)]
+    pub misses_on_target: f64,
+    #[serde(default)]
+    pub misses_near: f64,
 }
 
 /// Predicted maps [N, S, S] in batches.
@@ -55,35 +61,63 @@ pub fn top_region(a: &[f32]) -> Vec<bool> {
     a.iter().map(|&v| v >= cut).collect()
 }
 
-pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor) -> Metrics {
+/// How the U-Net's peak on one frame relates to its annotation and the frame's target pixels.
+struct Judged {
+    /// The peak is inside the annotation's top region.
+    hit: bool,
+    flat: bool,
+    /// The peak is within one patch (a sixteenth of the side) of the top region.
+    near: bool,
+    /// Share of the frame's pixels of the target class (None without the semantic map).
+    fill: Option<f64>,
+    /// The peak is on a target pixel (None without the semantic map).
+    on_target: Option<bool>,
+}
+
+fn judge(set: &LabelledSet, pred: &Tensor, i: usize) -> Judged {
     let s = pred.size()[1] as usize;
-    let mse = pred.mse_loss(&set.targets, tch::Reduction::Mean).double_value(&[]);
-    let (mut agree, mut peaked, mut agree_peaked, mut with_target, mut on_target) = (0, 0, 0, 0, 0);
-    let (mut plain, mut agree_plain) = (0, 0);
-    for i in 0..set.len() {
-        let p = Vec::<f32>::try_from(pred.get(i as i64).flatten(0, -1)).expect("f32 map");
-        let a = Vec::<f32>::try_from(set.targets.get(i as i64).flatten(0, -1)).expect("f32 map");
-        let (x, y) = peak(&p, s);
-        let top = top_region(&a);
-        let flat = top.iter().all(|&t| t);
-        let hit = top[y * s + x];
-        agree += hit as usize;
-        if !flat {
-            peaked += 1;
-            agree_peaked += hit as usize;
-        }
-        if let Some(sample) = set.samples.get(i) {
+    let p = Vec::<f32>::try_from(pred.get(i as i64).flatten(0, -1)).expect("f32 map");
+    let a = Vec::<f32>::try_from(set.targets.get(i as i64).flatten(0, -1)).expect("f32 map");
+    let (x, y) = peak(&p, s);
+    let top = top_region(&a);
+    let (fill, on_target) = match set.samples.get(i) {
+        Some(sample) => {
             let (w, h) = (sample.meta.width as usize, sample.meta.height as usize);
             let target = set.tasks[i].target_class();
             let fill = sample.semantic.iter().filter(|&&c| c == target).count() as f64 / sample.semantic.len().max(1) as f64;
-            if !flat && fill >= IN_PLAIN_VIEW {
-                plain += 1;
-                agree_plain += hit as usize;
+            let (fx, fy) = ((x * w + w / 2) / s, (y * h + h / 2) / s);
+            (Some(fill), Some(sample.semantic[fy.min(h - 1) * w + fx.min(w - 1)] == target))
+        }
+        None => (None, None),
+    };
+    Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill, on_target }
+}
+
+pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor) -> Metrics {
+    let mse = pred.mse_loss(&set.targets, tch::Reduction::Mean).double_value(&[]);
+    let (mut agree, mut peaked, mut agree_peaked, mut with_target, mut on_target) = (0, 0, 0, 0, 0);
+    let (mut plain, mut agree_plain) = (0, 0);
+    let (mut misses, mut miss_on, mut miss_near) = (0, 0, 0);
+    for i in 0..set.len() {
+        let j = judge(set, pred, i);
+        agree += j.hit as usize;
+        if !j.flat {
+            peaked += 1;
+            agree_peaked += j.hit as usize;
+            if !j.hit {
+                misses += 1;
+                miss_near += j.near as usize;
+                miss_on += j.on_target.unwrap_or(false) as usize;
             }
-            if fill > 0.0 {
+            if j.fill.is_some_and(|f| f >= IN_PLAIN_VIEW) {
+                plain += 1;
+                agree_plain += j.hit as usize;
+            }
+        }
+        if let (Some(f), Some(on)) = (j.fill, j.on_target) {
+            if f > 0.0 {
                 with_target += 1;
-                let (fx, fy) = ((x * w + w / 2) / s, (y * h + h / 2) / s);
-                on_target += (sample.semantic[fy.min(h - 1) * w + fx.min(w - 1)] == target) as usize;
+                on_target += on as usize;
             }
         }
     }
@@ -98,7 +132,23 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor) -> Metrics {
         unet_peak_on_target: share(on_target, with_target),
         plain_view_frames: plain,
         peak_agreement_plain_view: share(agree_plain, plain),
+        misses_on_target: share(miss_on, misses),
+        misses_near: share(miss_near, misses),
     }
+}
+
+/// The non-flat frames whose U-Net peak misses the annotation's top region, at most `n`.
+pub fn missed_rows(set: &LabelledSet, pred: &Tensor, n: usize) -> Vec<usize> {
+    (0..set.len()).filter(|&i| set.samples.get(i).is_some()).filter(|&i| {
+        let j = judge(set, pred, i);
+        !j.flat && !j.hit
+    }).take(n).collect()
+}
+
+/// Whether a cell of `top` lies within Chebyshev distance `r` of (x, y).
+fn near(top: &[bool], s: usize, x: usize, y: usize, r: usize) -> bool {
+    let (x0, x1, y0, y1) = (x.saturating_sub(r), (x + r).min(s - 1), y.saturating_sub(r), (y + r).min(s - 1));
+    (y0..=y1).any(|yy| (x0..=x1).any(|xx| top[yy * s + xx]))
 }
 
 fn gray(v: f32) -> [u8; 3] {
@@ -147,8 +197,10 @@ pub fn strip_rows(set: &LabelledSet, n: usize) -> Vec<usize> {
     rows
 }
 
-/// The `eval` command: metrics.json and strip-<task>.png under <run>/annotator/eval (for the
-/// training frames: metrics-train.json and strip-train-<task>.png).
+/// The `eval` command: metrics.json, strip-<task>.png and misses-<task>.png (the non-flat frames
+/// whose U-Net peak misses) under <run>/annotator/eval (for the training frames:
+/// metrics-train.json, strip-train-<task>.png and misses-train-<task>.png); with several tasks
+/// also conditioning.json (conditioning-train.json), [`crate::conditioning::measure`].
 pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metrics>> {
     tch::set_num_threads(cfg.annotator.torch_threads as i32);
     let layout = Layout::new(&cfg.run.dir);
@@ -160,19 +212,32 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
         Split::Heldout => ("", "metrics.json"),
     };
     let mut all = Vec::new();
+    let mut sets = Vec::new();
     let bar = crate::progress::bar(tasks.len() as u64, "eval");
-    for task in tasks {
+    for &task in &tasks {
         let set = LabelledSet::load(&layout, &[task], split, &model.net.cfg, true)?;
         let pred = predict_all(&model, &set, 64);
         let m = metrics(task.name(), &set, &pred);
         write_strip(&layout.eval_dir().join(format!("strip-{prefix}{task}.png")), &set, &pred, &strip_rows(&set, cfg.annotator.strip_frames))?;
-        tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, "evaluated");
+        let missed = missed_rows(&set, &pred, cfg.annotator.strip_frames);
+        write_strip(&layout.eval_dir().join(format!("misses-{prefix}{task}.png")), &set, &pred, &missed)?;
+        tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, "evaluated");
         all.push(m);
+        if tasks.len() > 1 {
+            sets.push(set);
+        }
         bar.inc(1);
     }
     bar.finish();
     std::fs::create_dir_all(layout.eval_dir())?;
     std::fs::write(layout.eval_dir().join(metrics_file), serde_json::to_vec_pretty(&all)?)?;
+    if tasks.len() > 1 {
+        let pairs = crate::conditioning::measure(&model, &sets.iter().collect::<Vec<_>>(), &tasks);
+        for c in &pairs {
+            tracing::info!(a = %c.a, b = %c.b, frames = c.frames, a_on_a = c.a_on_a, b_on_b = c.b_on_b, both = c.both, "conditioning: each instruction's peak on its own target");
+        }
+        std::fs::write(layout.eval_dir().join(format!("conditioning{}.json", if prefix.is_empty() { "" } else { "-train" })), serde_json::to_vec_pretty(&pairs)?)?;
+    }
     Ok(all)
 }
 
@@ -200,20 +265,29 @@ mod tests {
     #[test]
     fn agreement_is_split_by_how_much_of_the_frame_the_target_fills() {
         let cfg = UNetConfig { input: 32, patch: 4, embed: 16, pixel: 0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 };
-        // A: a trunk of 10×10 px (10 % of the frame); B: a distant one of 2×2 (0.4 %); C: none.
+        // A: a trunk of 10×10 px (10 % of the frame); B: a distant one of 2×2 (0.4 %); C: none;
+        // D: a distant one at (10, 10) whose annotation spot is there, and another trunk pixel
+        // at (8, 8) the annotation leaves dark.
         let mut none = frame(2, 0, 0, 0);
         none.2 = vec![0.02; 32 * 32];
-        let set = LabelledSet::from_parts(vec![frame(0, 4, 4, 10), frame(1, 24, 24, 2), none], &cfg, true);
-        // The U-Net peaks on A's trunk, misses B's (it peaks on A's spot there too), C anywhere.
-        let pred = Tensor::full([3, 32, 32], 0.1, (Kind::Float, tch::Device::Cpu));
-        for i in 0..3 {
+        let mut d = frame(3, 10, 10, 2);
+        d.0.semantic[8 * 32 + 8] = TaskKind::Log.target_class();
+        let set = LabelledSet::from_parts(vec![frame(0, 4, 4, 10), frame(1, 24, 24, 2), none, d], &cfg, true);
+        // The U-Net peaks at (8, 8) everywhere: on A's trunk, far from B's, anywhere on C, on
+        // D's other trunk two pixels from its spot.
+        let pred = Tensor::full([4, 32, 32], 0.1, (Kind::Float, tch::Device::Cpu));
+        for i in 0..4 {
             let _ = pred.get(i).narrow(0, 8, 1).narrow(1, 8, 1).fill_(0.9);
         }
         let m = metrics("log", &set, &pred);
-        assert_eq!((m.frames, m.peaked_frames, m.plain_view_frames), (3, 2, 1));
-        assert!((m.peak_agreement - 2.0 / 3.0).abs() < 1e-9, "A and the flat C agree: {}", m.peak_agreement);
-        assert!((m.peak_agreement_peaked - 0.5).abs() < 1e-9);
+        assert_eq!((m.frames, m.peaked_frames, m.plain_view_frames), (4, 3, 1));
+        assert!((m.peak_agreement - 0.5).abs() < 1e-9, "A and the flat C agree: {}", m.peak_agreement);
+        assert!((m.peak_agreement_peaked - 1.0 / 3.0).abs() < 1e-9);
         assert!((m.peak_agreement_plain_view - 1.0).abs() < 1e-9);
-        assert!((m.unet_peak_on_target - 0.5).abs() < 1e-9);
+        assert!((m.unet_peak_on_target - 2.0 / 3.0).abs() < 1e-9, "A and D: {}", m.unet_peak_on_target);
+        // Of the misses B and D, D's peak is on a target pixel and within a patch of its spot.
+        assert!((m.misses_on_target - 0.5).abs() < 1e-9 && (m.misses_near - 0.5).abs() < 1e-9, "{m:?}");
+        assert_eq!(missed_rows(&set, &pred, 8), vec![1, 3]);
+        assert_eq!(missed_rows(&set, &pred, 1), vec![1]);
     }
 }

@@ -5,6 +5,7 @@
 pub mod annotate;
 pub mod cli;
 pub mod collect;
+pub mod conditioning;
 pub mod dataset;
 pub mod eval;
 pub mod explore;
