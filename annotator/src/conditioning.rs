@@ -38,9 +38,22 @@ fn peak_on(map: &Tensor, semantic: &[u8], w: usize, h: usize, class: u8) -> bool
     semantic[fy.min(h - 1) * w + fx.min(w - 1)] == class
 }
 
-/// Every unordered pair of `tasks` with at least one shared frame in `sets` (which must keep
-/// their samples).
-pub fn measure(model: &Model, sets: &[&LabelledSet], tasks: &[TaskKind]) -> Vec<PairConditioning> {
+/// What the measurement reads of a labelled set: the U-Net's input images and each frame's
+/// semantic map with its size (a set's frames and annotations at render size are not kept).
+pub struct Views {
+    images: Tensor,
+    semantic: Vec<(Vec<u8>, usize, usize)>,
+}
+
+impl From<LabelledSet> for Views {
+    fn from(set: LabelledSet) -> Self {
+        let semantic = set.samples.into_iter().map(|s| (s.semantic, s.meta.width as usize, s.meta.height as usize)).collect();
+        Self { images: set.images, semantic }
+    }
+}
+
+/// Every unordered pair of `tasks` with at least one shared frame in `views`.
+pub fn measure(model: &Model, views: &[Views], tasks: &[TaskKind]) -> Vec<PairConditioning> {
     let max_tokens = model.net.cfg.max_tokens as usize;
     let ids = |t: TaskKind, n: usize| Tensor::from_slice(&tokenize(t.instruction(), max_tokens)).view([1, -1]).repeat([n as i64, 1]);
     let mut out = Vec::new();
@@ -48,18 +61,17 @@ pub fn measure(model: &Model, sets: &[&LabelledSet], tasks: &[TaskKind]) -> Vec<
         for &b in &tasks[i + 1..] {
             let (ca, cb) = (a.target_class(), b.target_class());
             let (mut frames, mut on_a, mut on_b, mut both) = (0, 0, 0, 0);
-            for set in sets {
-                let rows: Vec<i64> = (0..set.samples.len()).filter(|&k| fill(&set.samples[k].semantic, ca) >= IN_PLAIN_VIEW && fill(&set.samples[k].semantic, cb) >= IN_PLAIN_VIEW).map(|k| k as i64).collect();
+            for v in views {
+                let rows: Vec<i64> = (0..v.semantic.len()).filter(|&k| fill(&v.semantic[k].0, ca) >= IN_PLAIN_VIEW && fill(&v.semantic[k].0, cb) >= IN_PLAIN_VIEW).map(|k| k as i64).collect();
                 if rows.is_empty() {
                     continue;
                 }
-                let images = set.images.index_select(0, &Tensor::from_slice(&rows));
+                let images = v.images.index_select(0, &Tensor::from_slice(&rows));
                 let (ma, mb) = (model.predict(&images, &ids(a, rows.len())), model.predict(&images, &ids(b, rows.len())));
                 for (r, &k) in rows.iter().enumerate() {
-                    let sm = &set.samples[k as usize];
-                    let (w, h) = (sm.meta.width as usize, sm.meta.height as usize);
-                    let ya = peak_on(&ma.get(r as i64), &sm.semantic, w, h, ca);
-                    let yb = peak_on(&mb.get(r as i64), &sm.semantic, w, h, cb);
+                    let (semantic, w, h) = &v.semantic[k as usize];
+                    let ya = peak_on(&ma.get(r as i64), semantic, *w, *h, ca);
+                    let yb = peak_on(&mb.get(r as i64), semantic, *w, *h, cb);
                     frames += 1;
                     on_a += ya as usize;
                     on_b += yb as usize;
@@ -97,7 +109,7 @@ mod tests {
         let model = Model::new(&cfg, tch::Device::Cpu);
         // 1 % of 1,024 pixels is 10.24: 11 pixels are in plain view, 10 are not.
         let set = LabelledSet::from_parts(vec![frame(0, 100, 100), frame(1, 100, 10), frame(2, 11, 11), frame(3, 0, 0)], &cfg, true);
-        let pairs = measure(&model, &[&set], &[TaskKind::Log, TaskKind::Water, TaskKind::Wool]);
+        let pairs = measure(&model, &[Views::from(set)], &[TaskKind::Log, TaskKind::Water, TaskKind::Wool]);
         // Wool's sheep are in no frame, so only (log, water) is reported, over frames 0 and 2.
         assert_eq!(pairs.len(), 1, "{pairs:?}");
         let p = &pairs[0];

@@ -212,7 +212,7 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
         Split::Heldout => ("", "metrics.json"),
     };
     let mut all = Vec::new();
-    let mut sets = Vec::new();
+    let mut views = Vec::new();
     let bar = crate::progress::bar(tasks.len() as u64, "eval");
     for &task in &tasks {
         let set = LabelledSet::load(&layout, &[task], split, &model.net.cfg, true)?;
@@ -224,7 +224,7 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
         tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, "evaluated");
         all.push(m);
         if tasks.len() > 1 {
-            sets.push(set);
+            views.push(crate::conditioning::Views::from(set));
         }
         bar.inc(1);
     }
@@ -232,7 +232,7 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
     std::fs::create_dir_all(layout.eval_dir())?;
     std::fs::write(layout.eval_dir().join(metrics_file), serde_json::to_vec_pretty(&all)?)?;
     if tasks.len() > 1 {
-        let pairs = crate::conditioning::measure(&model, &sets.iter().collect::<Vec<_>>(), &tasks);
+        let pairs = crate::conditioning::measure(&model, &views, &tasks);
         for c in &pairs {
             tracing::info!(a = %c.a, b = %c.b, frames = c.frames, a_on_a = c.a_on_a, b_on_b = c.b_on_b, both = c.both, "conditioning: each instruction's peak on its own target");
         }
