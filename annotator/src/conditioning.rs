@@ -3,7 +3,7 @@
 //! map's peak should lie on its own instruction's target (the tree-and-water check, on
 //! every pair of tasks that share frames).
 
-use crate::eval::IN_PLAIN_VIEW;
+use crate::eval::{class_under, fill, IN_PLAIN_VIEW};
 use crate::fuse::peak;
 use crate::text::tokenize;
 use crate::train::LabelledSet;
@@ -25,17 +25,11 @@ pub struct PairConditioning {
     pub both: f64,
 }
 
-fn fill(semantic: &[u8], class: u8) -> f64 {
-    semantic.iter().filter(|&&c| c == class).count() as f64 / semantic.len().max(1) as f64
-}
-
 /// Whether the map's peak falls on a pixel of `class` in the frame's semantic map.
 fn peak_on(map: &Tensor, semantic: &[u8], w: usize, h: usize, class: u8) -> bool {
     let s = map.size()[0] as usize;
     let v = Vec::<f32>::try_from(map.flatten(0, -1)).expect("f32 map");
-    let (x, y) = peak(&v, s);
-    let (fx, fy) = ((x * w + w / 2) / s, (y * h + h / 2) / s);
-    semantic[fy.min(h - 1) * w + fx.min(w - 1)] == class
+    class_under(semantic, w, h, s, peak(&v, s)) == class
 }
 
 /// What the measurement reads of a labelled set: the U-Net's input images and each frame's

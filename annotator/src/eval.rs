@@ -62,7 +62,7 @@ pub fn top_region(a: &[f32]) -> Vec<bool> {
 }
 
 /// How the U-Net's peak on one frame relates to its annotation and the frame's target pixels.
-struct Judged {
+pub struct Judged {
     /// The peak is inside the annotation's top region.
     hit: bool,
     flat: bool,
@@ -74,32 +74,39 @@ struct Judged {
     on_target: Option<bool>,
 }
 
-fn judge(set: &LabelledSet, pred: &Tensor, i: usize) -> Judged {
-    let s = pred.size()[1] as usize;
-    let p = Vec::<f32>::try_from(pred.get(i as i64).flatten(0, -1)).expect("f32 map");
-    let a = Vec::<f32>::try_from(set.targets.get(i as i64).flatten(0, -1)).expect("f32 map");
-    let (x, y) = peak(&p, s);
-    let top = top_region(&a);
-    let (fill, on_target) = match set.samples.get(i) {
-        Some(sample) => {
-            let (w, h) = (sample.meta.width as usize, sample.meta.height as usize);
-            let target = set.tasks[i].target_class();
-            let fill = sample.semantic.iter().filter(|&&c| c == target).count() as f64 / sample.semantic.len().max(1) as f64;
-            let (fx, fy) = ((x * w + w / 2) / s, (y * h + h / 2) / s);
-            (Some(fill), Some(sample.semantic[fy.min(h - 1) * w + fx.min(w - 1)] == target))
-        }
-        None => (None, None),
-    };
-    Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill, on_target }
+/// Share of a semantic map's pixels of one class.
+pub(crate) fn fill(semantic: &[u8], class: u8) -> f64 {
+    semantic.iter().filter(|&&c| c == class).count() as f64 / semantic.len().max(1) as f64
 }
 
-pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor) -> Metrics {
+/// The class of the frame pixel (W×H) under cell (x, y) of an S×S map.
+pub(crate) fn class_under(semantic: &[u8], w: usize, h: usize, s: usize, (x, y): (usize, usize)) -> u8 {
+    let (fx, fy) = ((x * w + w / 2) / s, (y * h + h / 2) / s);
+    semantic[fy.min(h - 1) * w + fx.min(w - 1)]
+}
+
+/// Every frame of the set against its predicted map.
+pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
+    let s = pred.size()[1] as usize;
+    (0..set.len())
+        .map(|i| {
+            let p = Vec::<f32>::try_from(pred.get(i as i64).flatten(0, -1)).expect("f32 map");
+            let a = Vec::<f32>::try_from(set.targets.get(i as i64).flatten(0, -1)).expect("f32 map");
+            let (x, y) = peak(&p, s);
+            let top = top_region(&a);
+            let target = set.tasks[i].target_class();
+            let seen = set.samples.get(i).map(|sm| (fill(&sm.semantic, target), class_under(&sm.semantic, sm.meta.width as usize, sm.meta.height as usize, s, (x, y)) == target));
+            Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill: seen.map(|v| v.0), on_target: seen.map(|v| v.1) }
+        })
+        .collect()
+}
+
+pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor, judged: &[Judged]) -> Metrics {
     let mse = pred.mse_loss(&set.targets, tch::Reduction::Mean).double_value(&[]);
     let (mut agree, mut peaked, mut agree_peaked, mut with_target, mut on_target) = (0, 0, 0, 0, 0);
     let (mut plain, mut agree_plain) = (0, 0);
     let (mut misses, mut miss_on, mut miss_near) = (0, 0, 0);
-    for i in 0..set.len() {
-        let j = judge(set, pred, i);
+    for j in judged {
         agree += j.hit as usize;
         if !j.flat {
             peaked += 1;
@@ -137,12 +144,10 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor) -> Metrics {
     }
 }
 
-/// The non-flat frames whose U-Net peak misses the annotation's top region, at most `n`.
-pub fn missed_rows(set: &LabelledSet, pred: &Tensor, n: usize) -> Vec<usize> {
-    (0..set.len()).filter(|&i| set.samples.get(i).is_some()).filter(|&i| {
-        let j = judge(set, pred, i);
-        !j.flat && !j.hit
-    }).take(n).collect()
+/// The non-flat frames (with their samples) whose U-Net peak misses the annotation's top
+/// region, at most `n`.
+pub fn missed_rows(judged: &[Judged], n: usize) -> Vec<usize> {
+    (0..judged.len()).filter(|&i| judged[i].fill.is_some() && !judged[i].flat && !judged[i].hit).take(n).collect()
 }
 
 /// Whether a cell of `top` lies within Chebyshev distance `r` of (x, y).
@@ -207,9 +212,9 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
     let (model, ck) = train::load_model(&layout.unet_dir(), train::device(cfg))?
         .with_context(|| format!("no U-Net checkpoint under {}: run `annotator train` first", layout.unet_dir().display()))?;
     let tasks: Vec<TaskKind> = if tasks.is_empty() { ck.task_kinds() } else { tasks.to_vec() };
-    let (prefix, metrics_file) = match split {
-        Split::Train => ("train-", "metrics-train.json"),
-        Split::Heldout => ("", "metrics.json"),
+    let (prefix, metrics_file, conditioning_file) = match split {
+        Split::Train => ("train-", "metrics-train.json", "conditioning-train.json"),
+        Split::Heldout => ("", "metrics.json", "conditioning.json"),
     };
     let mut all = Vec::new();
     let mut views = Vec::new();
@@ -217,9 +222,10 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
     for &task in &tasks {
         let set = LabelledSet::load(&layout, &[task], split, &model.net.cfg, true)?;
         let pred = predict_all(&model, &set, 64);
-        let m = metrics(task.name(), &set, &pred);
+        let judged = judge(&set, &pred);
+        let m = metrics(task.name(), &set, &pred, &judged);
         write_strip(&layout.eval_dir().join(format!("strip-{prefix}{task}.png")), &set, &pred, &strip_rows(&set, cfg.annotator.strip_frames))?;
-        let missed = missed_rows(&set, &pred, cfg.annotator.strip_frames);
+        let missed = missed_rows(&judged, cfg.annotator.strip_frames);
         write_strip(&layout.eval_dir().join(format!("misses-{prefix}{task}.png")), &set, &pred, &missed)?;
         tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, "evaluated");
         all.push(m);
@@ -236,7 +242,7 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
         for c in &pairs {
             tracing::info!(a = %c.a, b = %c.b, frames = c.frames, a_on_a = c.a_on_a, b_on_b = c.b_on_b, both = c.both, "conditioning: each instruction's peak on its own target");
         }
-        std::fs::write(layout.eval_dir().join(format!("conditioning{}.json", if prefix.is_empty() { "" } else { "-train" })), serde_json::to_vec_pretty(&pairs)?)?;
+        std::fs::write(layout.eval_dir().join(conditioning_file), serde_json::to_vec_pretty(&pairs)?)?;
     }
     Ok(all)
 }
@@ -279,7 +285,8 @@ mod tests {
         for i in 0..4 {
             let _ = pred.get(i).narrow(0, 8, 1).narrow(1, 8, 1).fill_(0.9);
         }
-        let m = metrics("log", &set, &pred);
+        let judged = judge(&set, &pred);
+        let m = metrics("log", &set, &pred, &judged);
         assert_eq!((m.frames, m.peaked_frames, m.plain_view_frames), (4, 3, 1));
         assert!((m.peak_agreement - 0.5).abs() < 1e-9, "A and the flat C agree: {}", m.peak_agreement);
         assert!((m.peak_agreement_peaked - 1.0 / 3.0).abs() < 1e-9);
@@ -287,7 +294,7 @@ mod tests {
         assert!((m.unet_peak_on_target - 2.0 / 3.0).abs() < 1e-9, "A and D: {}", m.unet_peak_on_target);
         // Of the misses B and D, D's peak is on a target pixel and within a patch of its spot.
         assert!((m.misses_on_target - 0.5).abs() < 1e-9 && (m.misses_near - 0.5).abs() < 1e-9, "{m:?}");
-        assert_eq!(missed_rows(&set, &pred, 8), vec![1, 3]);
-        assert_eq!(missed_rows(&set, &pred, 1), vec![1]);
+        assert_eq!(missed_rows(&judged, 8), vec![1, 3]);
+        assert_eq!(missed_rows(&judged, 1), vec![1]);
     }
 }
