@@ -43,6 +43,11 @@ pub struct Metrics {
     pub misses_on_target: f64,
     #[serde(default)]
     pub misses_near: f64,
+    /// Share of the non-flat frames whose top region holds a target pixel at all (at the map's
+    /// resolution): the most a map that peaks on the target can agree with. A distant target's
+    /// spot is where the windows around it scored, which may lie beside it.
+    #[serde(default)]
+    pub top_holds_target: f64,
 }
 
 /// Predicted maps [N, S, S] in batches.
@@ -72,6 +77,8 @@ pub struct Judged {
     fill: Option<f64>,
     /// The peak is on a target pixel (None without the semantic map).
     on_target: Option<bool>,
+    /// Some cell of the top region is on a target pixel (None without the semantic map).
+    top_on_target: Option<bool>,
 }
 
 /// Share of a semantic map's pixels of one class.
@@ -95,8 +102,11 @@ pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
             let (x, y) = peak(&p, s);
             let top = top_region(&a);
             let target = set.tasks[i].target_class();
-            let seen = set.samples.get(i).map(|sm| (fill(&sm.semantic, target), class_under(&sm.semantic, sm.meta.width as usize, sm.meta.height as usize, s, (x, y)) == target));
-            Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill: seen.map(|v| v.0), on_target: seen.map(|v| v.1) }
+            let seen = set.samples.get(i).map(|sm| {
+                let under = |cell| class_under(&sm.semantic, sm.meta.width as usize, sm.meta.height as usize, s, cell) == target;
+                (fill(&sm.semantic, target), under((x, y)), (0..s * s).any(|k| top[k] && under((k % s, k / s))))
+            });
+            Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill: seen.map(|v| v.0), on_target: seen.map(|v| v.1), top_on_target: seen.map(|v| v.2) }
         })
         .collect()
 }
@@ -105,12 +115,13 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor, judged: &[Judged]) 
     let mse = pred.mse_loss(&set.targets, tch::Reduction::Mean).double_value(&[]);
     let (mut agree, mut peaked, mut agree_peaked, mut with_target, mut on_target) = (0, 0, 0, 0, 0);
     let (mut plain, mut agree_plain) = (0, 0);
-    let (mut misses, mut miss_on, mut miss_near) = (0, 0, 0);
+    let (mut misses, mut miss_on, mut miss_near, mut top_target) = (0, 0, 0, 0);
     for j in judged {
         agree += j.hit as usize;
         if !j.flat {
             peaked += 1;
             agree_peaked += j.hit as usize;
+            top_target += j.top_on_target.unwrap_or(false) as usize;
             if !j.hit {
                 misses += 1;
                 miss_near += j.near as usize;
@@ -141,6 +152,7 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor, judged: &[Judged]) 
         peak_agreement_plain_view: share(agree_plain, plain),
         misses_on_target: share(miss_on, misses),
         misses_near: share(miss_near, misses),
+        top_holds_target: share(top_target, peaked),
     }
 }
 
@@ -227,7 +239,7 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
         write_strip(&layout.eval_dir().join(format!("strip-{prefix}{task}.png")), &set, &pred, &strip_rows(&set, cfg.annotator.strip_frames))?;
         let missed = missed_rows(&judged, cfg.annotator.strip_frames);
         write_strip(&layout.eval_dir().join(format!("misses-{prefix}{task}.png")), &set, &pred, &missed)?;
-        tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, "evaluated");
+        tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, top_holds_target = m.top_holds_target, "evaluated");
         all.push(m);
         if tasks.len() > 1 {
             views.push(crate::conditioning::Views::from(set));
@@ -273,28 +285,36 @@ mod tests {
         let cfg = UNetConfig { input: 32, patch: 4, embed: 16, pixel: 0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 };
         // A: a trunk of 10×10 px (10 % of the frame); B: a distant one of 2×2 (0.4 %); C: none;
         // D: a distant one at (10, 10) whose annotation spot is there, and another trunk pixel
-        // at (8, 8) the annotation leaves dark.
+        // at (8, 8) the annotation leaves dark; E: a distant one at (26, 4) whose annotation spot
+        // lies six pixels beside it, at (20, 4), on no target pixel.
         let mut none = frame(2, 0, 0, 0);
         none.2 = vec![0.02; 32 * 32];
         let mut d = frame(3, 10, 10, 2);
         d.0.semantic[8 * 32 + 8] = TaskKind::Log.target_class();
-        let set = LabelledSet::from_parts(vec![frame(0, 4, 4, 10), frame(1, 24, 24, 2), none, d], &cfg, true);
+        let mut e = frame(4, 26, 4, 2);
+        e.2 = vec![0.02; 32 * 32];
+        for (x, y) in [(20, 4), (21, 4), (20, 5), (21, 5)] {
+            e.2[y * 32 + x] = 0.8;
+        }
+        let set = LabelledSet::from_parts(vec![frame(0, 4, 4, 10), frame(1, 24, 24, 2), none, d, e], &cfg, true);
         // The U-Net peaks at (8, 8) everywhere: on A's trunk, far from B's, anywhere on C, on
-        // D's other trunk two pixels from its spot.
-        let pred = Tensor::full([4, 32, 32], 0.1, (Kind::Float, tch::Device::Cpu));
-        for i in 0..4 {
+        // D's other trunk two pixels from its spot, far from E's spot and trunk.
+        let pred = Tensor::full([5, 32, 32], 0.1, (Kind::Float, tch::Device::Cpu));
+        for i in 0..5 {
             let _ = pred.get(i).narrow(0, 8, 1).narrow(1, 8, 1).fill_(0.9);
         }
         let judged = judge(&set, &pred);
         let m = metrics("log", &set, &pred, &judged);
-        assert_eq!((m.frames, m.peaked_frames, m.plain_view_frames), (4, 3, 1));
-        assert!((m.peak_agreement - 0.5).abs() < 1e-9, "A and the flat C agree: {}", m.peak_agreement);
-        assert!((m.peak_agreement_peaked - 1.0 / 3.0).abs() < 1e-9);
+        assert_eq!((m.frames, m.peaked_frames, m.plain_view_frames), (5, 4, 1));
+        assert!((m.peak_agreement - 0.4).abs() < 1e-9, "A and the flat C agree: {}", m.peak_agreement);
+        assert!((m.peak_agreement_peaked - 0.25).abs() < 1e-9);
         assert!((m.peak_agreement_plain_view - 1.0).abs() < 1e-9);
-        assert!((m.unet_peak_on_target - 2.0 / 3.0).abs() < 1e-9, "A and D: {}", m.unet_peak_on_target);
-        // Of the misses B and D, D's peak is on a target pixel and within a patch of its spot.
-        assert!((m.misses_on_target - 0.5).abs() < 1e-9 && (m.misses_near - 0.5).abs() < 1e-9, "{m:?}");
-        assert_eq!(missed_rows(&judged, 8), vec![1, 3]);
+        assert!((m.unet_peak_on_target - 0.5).abs() < 1e-9, "A and D: {}", m.unet_peak_on_target);
+        // Of the misses B, D and E, D's peak is on a target pixel and within a patch of its spot.
+        assert!((m.misses_on_target - 1.0 / 3.0).abs() < 1e-9 && (m.misses_near - 1.0 / 3.0).abs() < 1e-9, "{m:?}");
+        // A's, B's and D's spots are on their trunks, E's is not.
+        assert!((m.top_holds_target - 0.75).abs() < 1e-9, "{m:?}");
+        assert_eq!(missed_rows(&judged, 8), vec![1, 3, 4]);
         assert_eq!(missed_rows(&judged, 1), vec![1]);
     }
 }

@@ -173,9 +173,6 @@ pub fn texel_offset(u: f32, v: f32, level: usize) -> usize {
     LEVEL_OFFSET[level] + tv * size as usize + tu
 }
 
-impl Textures {
-}
-
 impl Default for Textures {
     fn default() -> Self {
         Self::new()
