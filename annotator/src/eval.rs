@@ -102,11 +102,14 @@ pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
             let (x, y) = peak(&p, s);
             let top = top_region(&a);
             let target = set.tasks[i].target_class();
-            let seen = set.samples.get(i).map(|sm| {
-                let under = |cell| class_under(&sm.semantic, sm.meta.width as usize, sm.meta.height as usize, s, cell) == target;
-                (fill(&sm.semantic, target), under((x, y)), (0..s * s).any(|k| top[k] && under((k % s, k / s))))
-            });
-            Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill: seen.map(|v| v.0), on_target: seen.map(|v| v.1), top_on_target: seen.map(|v| v.2) }
+            let (fill, on_target, top_on_target) = match set.samples.get(i) {
+                Some(sm) => {
+                    let under = |cell| class_under(&sm.semantic, sm.meta.width as usize, sm.meta.height as usize, s, cell) == target;
+                    (Some(fill(&sm.semantic, target)), Some(under((x, y))), Some((0..s * s).any(|k| top[k] && under((k % s, k / s)))))
+                }
+                None => (None, None, None),
+            };
+            Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill, on_target, top_on_target }
         })
         .collect()
 }
