@@ -3,6 +3,8 @@
 //! U-Net figures for each libtorch thread count in ANN_THREADS (default "1,2"), then with one
 //! thread × ANN_WORKERS replicas (default 2). The service runs with the config's threads and
 //! workers. Round trips with 1 and 4 client threads (each an actor: one request in flight).
+//! ANN_SET holds extra config settings, whitespace-separated, to compare U-Net variants:
+//! `ANN_SET="annotator.unet_patch=2 annotator.unet_depths=[2,2,2,2]" cargo bench -p annotator`.
 
 use annotator::annotate::Annotator;
 use annotator::collect::collect_part;
@@ -27,8 +29,17 @@ fn main() {
     tch::set_num_threads(threads[0]);
     let dir = tempfile::tempdir().unwrap();
     let prefix = format!("bench-ann-{}", std::process::id());
-    let cfg = Config::load(Some("cpu"), None, &[format!("run.dir={:?}", dir.path().display().to_string()), format!("transport.prefix={prefix:?}")]).unwrap();
-    println!("libtorch threads: {threads:?}; frames {}×{}", cfg.world.render_width, cfg.world.render_height);
+    let mut sets = vec![format!("run.dir={:?}", dir.path().display().to_string()), format!("transport.prefix={prefix:?}")];
+    let extra = std::env::var("ANN_SET").unwrap_or_default();
+    sets.extend(extra.split_whitespace().map(String::from));
+    let cfg = match Config::load(Some("cpu"), None, &sets) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("bad ANN_SET {extra:?}: {e}");
+            std::process::exit(2);
+        }
+    };
+    println!("libtorch threads: {threads:?}; frames {}×{}; settings {extra:?}", cfg.world.render_width, cfg.world.render_height);
 
     // 1. Annotation, semantic scorer, at render resolution.
     let samples = collect_part(&cfg, TaskKind::Log, Split::Train, 0, 40, || {}).unwrap();

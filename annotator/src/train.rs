@@ -52,7 +52,7 @@ impl LabelledSet {
 
     /// From in-memory tuples (tests, synthetic data): frame, its task, its map in [0, 1].
     pub fn from_parts(items: Vec<(Sample, TaskKind, Vec<f32>)>, cfg: &UNetConfig, keep_samples: bool) -> Self {
-        let s = cfg.input;
+        let (s, side) = (cfg.input, cfg.image_side());
         let mut images = Vec::new();
         let mut targets = Vec::new();
         let mut ids = Vec::new();
@@ -60,7 +60,7 @@ impl LabelledSet {
         let (mut samples, mut labels) = (Vec::new(), Vec::new());
         for chunk in items.chunks(64) {
             let frames: Vec<(&[u8], usize, usize)> = chunk.iter().map(|(x, _, _)| (&x.rgb[..], x.meta.width as usize, x.meta.height as usize)).collect();
-            images.push(unet::resize_frames(&frames, s));
+            images.push(unet::resize_frames(&frames, side));
             for (x, task, map) in chunk {
                 let (w, h) = (x.meta.width as i64, x.meta.height as i64);
                 let m = Tensor::from_slice(map).view([1, 1, h, w]);
@@ -214,10 +214,12 @@ pub fn augment(x: &Tensor, y: &Tensor, zoom: f64, rng: &mut rand::rngs::StdRng) 
         theta.extend_from_slice(&[(flip * s) as f32, 0.0, tx as f32, 0.0, s as f32, ty as f32]);
     }
     let theta = Tensor::from_slice(&theta).view([b, 2, 3]);
-    let grid = Tensor::affine_grid_generator(&theta, [b, 1, h, w], false);
+    // One transform, a grid at each tensor's own size (the frames are twice the map with a stem).
+    let grid = |h, w| Tensor::affine_grid_generator(&theta, [b, 1, h, w], false);
+    let (_, hy, wy) = y.size3().expect("[B, S, S]");
     // Bilinear (mode 0), border padding (1): a crop inside the frame never reads outside it.
-    let x = x.to_kind(tch::Kind::Float).grid_sampler(&grid, 0, 1, false);
-    let y = y.unsqueeze(1).grid_sampler(&grid, 0, 1, false).squeeze_dim(1);
+    let x = x.to_kind(tch::Kind::Float).grid_sampler(&grid(h, w), 0, 1, false);
+    let y = y.unsqueeze(1).grid_sampler(&grid(hy, wy), 0, 1, false).squeeze_dim(1);
     (x, y)
 }
 
@@ -375,6 +377,21 @@ mod tests {
         assert!((xa.select(1, 0) - x.select(1, 0).to_kind(tch::Kind::Float)).abs().mean(tch::Kind::Float).double_value(&[]) > 1.0, "the frames were really moved");
         // Zoom 0 would be the identity or a mirror; small crops stay inside the frame's values.
         assert!(xa.min().double_value(&[]) >= 0.0 && xa.max().double_value(&[]) <= 255.0);
+
+        // With a stem the frames are twice the annotation's side. A ramp in the frame's
+        // coordinates (bilinear sampling keeps it exact) and the same ramp as the annotation:
+        // after one crop, the frame's 2×2 means are the annotation, away from the clamped border.
+        let ramp = |n: i64| {
+            let u = (Tensor::arange(n, (tch::Kind::Float, Device::Cpu)) * 2.0 + 1.0) / n as f64 - 1.0;
+            (u.view([1, n]) * 0.3 + u.view([n, 1]) * 0.2 + 0.5).view([1, n, n]).repeat([6, 1, 1])
+        };
+        let x2 = ramp(32).unsqueeze(1).repeat([1, 3, 1, 1]);
+        let (xa, ya) = augment(&x2, &ramp(16), 0.5, &mut rng());
+        assert_eq!((xa.size(), ya.size()), (vec![6, 3, 32, 32], vec![6, 16, 16]));
+        let pooled = xa.select(1, 0).unsqueeze(1).avg_pool2d([2, 2], [2, 2], [0, 0], false, true, None::<i64>).squeeze_dim(1);
+        let inner = |t: &Tensor| t.narrow(1, 2, 12).narrow(2, 2, 12);
+        let diff = (inner(&pooled) - inner(&ya)).abs().max().double_value(&[]);
+        assert!(diff < 1e-4, "frames at twice the side sampled like their annotation: {diff}");
     }
 
     #[test]

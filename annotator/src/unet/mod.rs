@@ -2,6 +2,7 @@
 //! features are fused with the instruction at every scale, and a sigmoid affordance map out.
 
 mod fusion;
+mod smooth;
 mod swin;
 
 pub use fusion::TextFusion;
@@ -9,6 +10,7 @@ pub use fusion::TextFusion;
 use crate::text::{TextEncoder, TextFeatures};
 use common::config::AnnotatorConfig;
 use serde::{Deserialize, Serialize};
+use smooth::Smooth;
 use swin::{PatchExpand, PatchMerging, SwinBlock};
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
@@ -25,6 +27,13 @@ pub struct UNetConfig {
     /// Channels of the full-resolution pixel path, 0 = none (checkpoints from before it have none).
     #[serde(default)]
     pub pixel: i64,
+    /// Channels of a stride-2 3×3 convolution that reads the frame at twice `input` before the
+    /// patch embedding, 0 = none (checkpoints from before it have none).
+    #[serde(default)]
+    pub stem: i64,
+    /// σ of the logits' fixed blur in map pixels, 0 = none (checkpoints from before it have none).
+    #[serde(default)]
+    pub smooth: f64,
     pub depths: Vec<i64>,
     pub heads: Vec<i64>,
     pub window: i64,
@@ -33,12 +42,23 @@ pub struct UNetConfig {
 }
 
 impl UNetConfig {
+    /// Side of the network's input image: `input`, or twice it with a stem; the map is `input`.
+    pub fn image_side(&self) -> i64 {
+        if self.stem > 0 {
+            2 * self.input
+        } else {
+            self.input
+        }
+    }
+
     pub fn new(c: &AnnotatorConfig) -> Self {
         Self {
             input: c.unet_input as i64,
             patch: c.unet_patch as i64,
             embed: c.unet_embed as i64,
             pixel: c.unet_pixel as i64,
+            smooth: c.unet_smooth,
+            stem: c.unet_stem as i64,
             depths: c.unet_depths.iter().map(|&d| d as i64).collect(),
             heads: c.unet_heads.iter().map(|&d| d as i64).collect(),
             window: c.unet_window as i64,
@@ -52,6 +72,7 @@ impl UNetConfig {
 pub struct UNet {
     pub cfg: UNetConfig,
     text: TextEncoder,
+    stem: Option<nn::Conv2D>,
     embed: nn::Conv2D,
     embed_norm: nn::LayerNorm,
     enc: Vec<Vec<SwinBlock>>,
@@ -65,6 +86,7 @@ pub struct UNet {
     final_expand: PatchExpand,
     pixel: Option<PixelPath>,
     head: nn::Linear,
+    smooth: Option<Smooth>,
 }
 
 /// Two 3×3 convolutions on the input at full resolution, and a join of their features with the
@@ -108,7 +130,10 @@ impl UNet {
         Self {
             cfg: cfg.clone(),
             text: TextEncoder::new(p / "text", cfg.text_dim, cfg.max_tokens),
-            embed: nn::conv2d(p / "embed", 3, cfg.embed, cfg.patch, conv),
+            // A stride-2 convolution with a nonlinearity sees each input pixel before the tokens
+            // average it away: an ore block's spots are one or two pixels at 128 and a tint at 64.
+            stem: (cfg.stem > 0).then(|| nn::conv2d(p / "stem", 3, cfg.stem, 3, nn::ConvConfig { stride: 2, padding: 1, ..Default::default() })),
+            embed: nn::conv2d(p / "embed", if cfg.stem > 0 { cfg.stem } else { 3 }, cfg.embed, cfg.patch, conv),
             embed_norm: ln(p / "embed_norm", cfg.embed),
             enc: (0..stages).map(|s| blocks(p / "enc" / s, s)).collect(),
             fusions: (0..stages).map(|s| TextFusion::new(p / "fuse" / s, dim(s), cfg.text_dim, cfg.heads[s])).collect(),
@@ -121,6 +146,7 @@ impl UNet {
             final_expand: PatchExpand::new(p / "final_expand", cfg.embed, cfg.patch, cfg.embed),
             pixel: (cfg.pixel > 0).then(|| PixelPath::new(p / "pixel", cfg.pixel, cfg.embed)),
             head: nn::linear(p / "head", cfg.embed, 1, nn::LinearConfig { bias: false, ..Default::default() }),
+            smooth: Smooth::new(cfg.smooth, p.device()),
         }
     }
 
@@ -128,7 +154,7 @@ impl UNet {
         self.text.forward(ids)
     }
 
-    /// `images`: [B, 3, S, S] from [`normalize`]; `ids`: [B, T] from [`crate::text::tokenize`].
+    /// `images`: [B, 3, I, I] from [`normalize`], I = [`UNetConfig::image_side`]; `ids`: [B, T] from [`crate::text::tokenize`].
     /// Returns the map [B, S, S] in (0, 1).
     pub fn forward(&self, images: &Tensor, ids: &Tensor) -> Tensor {
         self.forward_logits(images, ids).sigmoid()
@@ -137,7 +163,11 @@ impl UNet {
     /// The map before its sigmoid, [B, S, S] (training's peak loss reads it).
     pub fn forward_logits(&self, images: &Tensor, ids: &Tensor) -> Tensor {
         let t = self.encode_text(ids);
-        let mut x = self.embed_norm.forward(&self.embed.forward(images).permute([0, 2, 3, 1]));
+        let pixels = match &self.stem {
+            Some(stem) => stem.forward(images).gelu("none"),
+            None => images.shallow_clone(),
+        };
+        let mut x = self.embed_norm.forward(&self.embed.forward(&pixels).permute([0, 2, 3, 1]));
         let stages = self.enc.len();
         let mut skips = Vec::with_capacity(stages);
         for s in 0..stages {
@@ -162,7 +192,11 @@ impl UNet {
         if let Some(p) = &self.pixel {
             x = p.forward(images, &x);
         }
-        self.head.forward(&x).squeeze_dim(3)
+        let logits = self.head.forward(&x).squeeze_dim(3);
+        match &self.smooth {
+            Some(s) => s.forward(&logits),
+            None => logits,
+        }
     }
 }
 

@@ -2,7 +2,7 @@ use super::*;
 use crate::text::tokenize;
 
 fn tiny() -> UNetConfig {
-    UNetConfig { input: 32, patch: 4, embed: 16, pixel: 0, depths: vec![1, 1, 1], heads: vec![1, 2, 4], window: 4, text_dim: 16, max_tokens: 8 }
+    UNetConfig { input: 32, patch: 4, embed: 16, pixel: 0, smooth: 0.0, stem: 0, depths: vec![1, 1, 1], heads: vec![1, 2, 4], window: 4, text_dim: 16, max_tokens: 8 }
 }
 
 fn ids(s: &str, b: i64) -> Tensor {
@@ -11,13 +11,17 @@ fn ids(s: &str, b: i64) -> Tensor {
 
 #[test]
 fn maps_have_the_input_size_and_lie_in_0_1() {
-    for pixel in [0, 4] {
+    for (pixel, smooth, stem) in [(0, 0.0, 0), (4, 0.0, 0), (0, 1.5, 0), (0, 0.0, 8)] {
         tch::manual_seed(0);
-        let m = Model::new(&UNetConfig { pixel, ..tiny() }, Device::Cpu);
-        let x = Tensor::randint(255, [3, 3, 32, 32], (Kind::Uint8, Device::Cpu));
+        let cfg = UNetConfig { pixel, smooth, stem, ..tiny() };
+        let m = Model::new(&cfg, Device::Cpu);
+        // A stem reads the frame at twice the map's side.
+        let side = if stem > 0 { 64 } else { 32 };
+        assert_eq!(cfg.image_side(), side);
+        let x = Tensor::randint(255, [3, 3, side, side], (Kind::Uint8, Device::Cpu));
         let y = m.predict(&x, &ids("Cut a tree.", 3));
-        assert_eq!(y.size(), [3, 32, 32], "pixel path {pixel}");
-        assert!(y.min().double_value(&[]) > 0.0 && y.max().double_value(&[]) < 1.0, "pixel path {pixel}");
+        assert_eq!(y.size(), [3, 32, 32], "pixel path {pixel}, smooth {smooth}");
+        assert!(y.min().double_value(&[]) > 0.0 && y.max().double_value(&[]) < 1.0, "pixel path {pixel}, smooth {smooth}");
     }
 }
 

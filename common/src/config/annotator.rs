@@ -82,6 +82,14 @@ pub struct AnnotatorConfig {
     /// the decoder's output before the head (not in the paper: its Swin-Unet sees pixels only in
     /// patches). 0 = none, the paper's network.
     pub unet_pixel: usize,
+    /// Channels of a stride-2 3×3 convolution (and GELU) on the frame resized to twice
+    /// `unet_input`, before the patch embedding; the map stays `unet_input` (not in the paper).
+    /// 0 = none: the frame is resized to `unet_input`, as the reference does.
+    pub unet_stem: usize,
+    /// σ, in pixels of the map, of a fixed Gaussian blur of the U-Net's logits before the sigmoid
+    /// (not in the paper): the annotations are smooth blobs, and a map expanded from 4×4-pixel
+    /// tokens jitters from pixel to pixel, which moves its peak off the blob's top. 0 = none.
+    pub unet_smooth: f64,
     /// Swin blocks per encoder stage; the last stage is the bottleneck. Decoder mirrors them.
     pub unet_depths: Vec<usize>,
     /// Attention heads per stage.
@@ -160,6 +168,8 @@ impl Default for AnnotatorConfig {
             unet_patch: 4,
             unet_embed: 32,
             unet_pixel: 0,
+            unet_smooth: 0.0,
+            unet_stem: 0,
             unet_depths: vec![2, 2, 2],
             unet_heads: vec![2, 4, 8],
             unet_window: 4,
@@ -256,6 +266,12 @@ impl AnnotatorConfig {
             if h == 0 || (self.unet_embed << s) % h != 0 {
                 return bad("unet_heads", format!("{:?}", self.unet_heads), "each divides its stage's channels unet_embed·2^stage");
             }
+        }
+        if !(self.unet_smooth >= 0.0 && self.unet_smooth <= 8.0) {
+            return bad("unet_smooth", self.unet_smooth.to_string(), "in [0, 8] pixels (0 = none)");
+        }
+        if self.unet_stem > 256 || (self.unet_stem > 0 && self.unet_pixel > 0) {
+            return bad("unet_stem", self.unet_stem.to_string(), "0 (none) to 256 channels, and 0 while annotator.unet_pixel is set");
         }
         if self.unet_pixel > 256 {
             return bad("unet_pixel", self.unet_pixel.to_string(), "0 (none) to 256 channels");
