@@ -99,7 +99,7 @@ mod tests {
 
     #[test]
     fn pairs_count_the_frames_that_show_both_targets_in_plain_view() {
-        let cfg = UNetConfig { input: 32, patch: 4, embed: 16, pixel: 0, smooth: 0.0, stem: 0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 };
+        let cfg = UNetConfig::unit_test();
         let model = Model::new(&cfg, tch::Device::Cpu);
         // 1 % of 1,024 pixels is 10.24: 11 pixels are in plain view, 10 are not.
         let set = LabelledSet::from_parts(vec![frame(0, 100, 100), frame(1, 100, 10), frame(2, 11, 11), frame(3, 0, 0)], &cfg, true);

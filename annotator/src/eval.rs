@@ -285,7 +285,7 @@ mod tests {
 
     #[test]
     fn agreement_is_split_by_how_much_of_the_frame_the_target_fills() {
-        let cfg = UNetConfig { input: 32, patch: 4, embed: 16, pixel: 0, smooth: 0.0, stem: 0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 };
+        let cfg = UNetConfig::unit_test();
         // A: a trunk of 10×10 px (10 % of the frame); B: a distant one of 2×2 (0.4 %); C: none;
         // D: a distant one at (10, 10) whose annotation spot is there, and another trunk pixel
         // at (8, 8) the annotation leaves dark; E: a distant one at (26, 4) whose annotation spot

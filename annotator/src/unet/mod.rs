@@ -51,6 +51,12 @@ impl UNetConfig {
         }
     }
 
+    /// A one-stage network on 32×32 maps for unit tests, smaller than any preset.
+    #[cfg(test)]
+    pub(crate) fn unit_test() -> Self {
+        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, smooth: 0.0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
+    }
+
     pub fn new(c: &AnnotatorConfig) -> Self {
         Self {
             input: c.unet_input as i64,

@@ -2,7 +2,7 @@ use super::*;
 use crate::text::tokenize;
 
 fn tiny() -> UNetConfig {
-    UNetConfig { input: 32, patch: 4, embed: 16, pixel: 0, smooth: 0.0, stem: 0, depths: vec![1, 1, 1], heads: vec![1, 2, 4], window: 4, text_dim: 16, max_tokens: 8 }
+    UNetConfig { depths: vec![1, 1, 1], heads: vec![1, 2, 4], ..UNetConfig::unit_test() }
 }
 
 fn ids(s: &str, b: i64) -> Tensor {
