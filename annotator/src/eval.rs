@@ -19,6 +19,21 @@ pub const FLAT_RANGE: f32 = 0.05;
 /// A target "in plain view" fills at least this share of the frame's pixels (the threshold of the
 /// annotation-quality test): a distant sheep of a few pixels is not.
 pub const IN_PLAIN_VIEW: f64 = 0.01;
+/// Upper edges of the target-size bins of [`Metrics::by_size`], as shares of the frame's pixels:
+/// at the cpu preset's 64×64 that is 2, 8 and 41 pixels, then the rest.
+pub const SIZE_EDGES: [f64; 3] = [0.0005, 0.002, IN_PLAIN_VIEW];
+
+/// Peak agreement over the non-flat frames whose target fills less than `below` of the frame
+/// (and at least the bin before).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct SizeBin {
+    pub below: f64,
+    pub frames: usize,
+    pub agreement: f64,
+    /// The same for the semantic map's own peak ([`Metrics::oracle_agreement`]).
+    #[serde(default)]
+    pub oracle: f64,
+}
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Metrics {
@@ -48,6 +63,39 @@ pub struct Metrics {
     /// spot is where the windows around it scored, which may lie beside it.
     #[serde(default)]
     pub top_holds_target: f64,
+    /// The non-flat frames' agreement by the target's size ([`SIZE_EDGES`], the last bin without
+    /// an upper edge has `below` = 1): where the misses are.
+    #[serde(default)]
+    pub by_size: Vec<SizeBin>,
+    /// The agreement over the non-flat frames of a map made from the semantic map alone (the
+    /// target's share of each map cell, blurred by [`ORACLE_SIGMA`]): a U-Net that found every
+    /// target and peaked on its middle, without the annotation's window grid, would score this.
+    #[serde(default)]
+    pub oracle_agreement: f64,
+}
+
+/// σ, in map pixels, of the blur of [`Metrics::oracle_agreement`]'s target mask.
+pub const ORACLE_SIGMA: f64 = 1.0;
+
+/// The share of the frame pixels (W×H) under each cell of an S×S map that are of `class`.
+pub(crate) fn class_share(semantic: &[u8], w: usize, h: usize, s: usize, class: u8) -> Vec<f32> {
+    let (mut hits, mut all) = (vec![0u32; s * s], vec![0u32; s * s]);
+    for fy in 0..h {
+        for fx in 0..w {
+            let k = (fy * s / h) * s + fx * s / w;
+            all[k] += 1;
+            hits[k] += (semantic[fy * w + fx] == class) as u32;
+        }
+    }
+    hits.iter().zip(&all).map(|(&a, &n)| a as f32 / n.max(1) as f32).collect()
+}
+
+/// Whether the peak of the blurred target mask lies in `top`.
+fn oracle_hit(share: Vec<f32>, s: usize, top: &[bool]) -> bool {
+    let blur = crate::unet::smooth::Smooth::new(ORACLE_SIGMA, tch::Device::Cpu).expect("σ > 0");
+    let m = blur.forward(&Tensor::from_slice(&share).view([1, s as i64, s as i64]));
+    let (x, y) = peak(&Vec::<f32>::try_from(m.flatten(0, -1)).expect("f32 map"), s);
+    top[y * s + x]
 }
 
 /// Predicted maps [N, S, S] in batches.
@@ -79,6 +127,8 @@ pub struct Judged {
     on_target: Option<bool>,
     /// Some cell of the top region is on a target pixel (None without the semantic map).
     top_on_target: Option<bool>,
+    /// The semantic map's own peak ([`oracle_hit`]) is in the top region (None without it).
+    oracle: Option<bool>,
 }
 
 /// Share of a semantic map's pixels of one class.
@@ -102,14 +152,16 @@ pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
             let (x, y) = peak(&p, s);
             let top = top_region(&a);
             let target = set.tasks[i].target_class();
-            let (fill, on_target, top_on_target) = match set.samples.get(i) {
+            let (fill, on_target, top_on_target, oracle) = match set.samples.get(i) {
                 Some(sm) => {
-                    let under = |cell| class_under(&sm.semantic, sm.meta.width as usize, sm.meta.height as usize, s, cell) == target;
-                    (Some(fill(&sm.semantic, target)), Some(under((x, y))), Some((0..s * s).any(|k| top[k] && under((k % s, k / s)))))
+                    let (w, h) = (sm.meta.width as usize, sm.meta.height as usize);
+                    let under = |cell| class_under(&sm.semantic, w, h, s, cell) == target;
+                    let oracle = oracle_hit(class_share(&sm.semantic, w, h, s, target), s, &top);
+                    (Some(fill(&sm.semantic, target)), Some(under((x, y))), Some((0..s * s).any(|k| top[k] && under((k % s, k / s)))), Some(oracle))
                 }
-                None => (None, None, None),
+                None => (None, None, None, None),
             };
-            Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill, on_target, top_on_target }
+            Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill, on_target, top_on_target, oracle }
         })
         .collect()
 }
@@ -118,13 +170,14 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor, judged: &[Judged]) 
     let mse = pred.mse_loss(&set.targets, tch::Reduction::Mean).double_value(&[]);
     let (mut agree, mut peaked, mut agree_peaked, mut with_target, mut on_target) = (0, 0, 0, 0, 0);
     let (mut plain, mut agree_plain) = (0, 0);
-    let (mut misses, mut miss_on, mut miss_near, mut top_target) = (0, 0, 0, 0);
+    let (mut misses, mut miss_on, mut miss_near, mut top_target, mut oracle) = (0, 0, 0, 0, 0);
     for j in judged {
         agree += j.hit as usize;
         if !j.flat {
             peaked += 1;
             agree_peaked += j.hit as usize;
             top_target += j.top_on_target.unwrap_or(false) as usize;
+            oracle += j.oracle.unwrap_or(false) as usize;
             if !j.hit {
                 misses += 1;
                 miss_near += j.near as usize;
@@ -143,6 +196,17 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor, judged: &[Judged]) 
         }
     }
     let share = |a: usize, b: usize| if b > 0 { a as f64 / b as f64 } else { 0.0 };
+    let by_size = SIZE_EDGES
+        .iter()
+        .chain(&[1.0])
+        .enumerate()
+        .map(|(k, &below)| {
+            let above = if k == 0 { 0.0 } else { SIZE_EDGES[k - 1] };
+            let bin: Vec<&Judged> = judged.iter().filter(|j| !j.flat && j.fill.is_some_and(|f| f >= above && (f < below || below >= 1.0))).collect();
+            let count = |f: fn(&Judged) -> bool| share(bin.iter().filter(|j| f(j)).count(), bin.len());
+            SizeBin { below, frames: bin.len(), agreement: count(|j| j.hit), oracle: count(|j| j.oracle.unwrap_or(false)) }
+        })
+        .collect();
     Metrics {
         task: task.into(),
         frames: set.len(),
@@ -156,6 +220,8 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor, judged: &[Judged]) 
         misses_on_target: share(miss_on, misses),
         misses_near: share(miss_near, misses),
         top_holds_target: share(top_target, peaked),
+        by_size,
+        oracle_agreement: share(oracle, peaked),
     }
 }
 
@@ -242,7 +308,10 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
         write_strip(&layout.eval_dir().join(format!("strip-{prefix}{task}.png")), &set, &pred, &strip_rows(&set, cfg.annotator.strip_frames))?;
         let missed = missed_rows(&judged, cfg.annotator.strip_frames);
         write_strip(&layout.eval_dir().join(format!("misses-{prefix}{task}.png")), &set, &pred, &missed)?;
-        tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, top_holds_target = m.top_holds_target, "evaluated");
+        tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, top_holds_target = m.top_holds_target, oracle = m.oracle_agreement, "evaluated");
+        for b in &m.by_size {
+            tracing::info!(%task, split = split.name(), fill_below = b.below, frames = b.frames, agreement = b.agreement, oracle = b.oracle, "non-flat agreement by target size");
+        }
         all.push(m);
         if tasks.len() > 1 {
             views.push(crate::conditioning::Views::from(set));
@@ -317,6 +386,12 @@ mod tests {
         assert!((m.misses_on_target - 1.0 / 3.0).abs() < 1e-9 && (m.misses_near - 1.0 / 3.0).abs() < 1e-9, "{m:?}");
         // A's, B's and D's spots are on their trunks, E's is not.
         assert!((m.top_holds_target - 0.75).abs() < 1e-9, "{m:?}");
+        // B, D and E (0.4–0.5 % of the frame) are in the third size bin, A (10 %) in the last.
+        let bins: Vec<(usize, f64, f64)> = m.by_size.iter().map(|b| (b.frames, b.agreement, b.oracle)).collect();
+        assert_eq!(bins, vec![(0, 0.0, 0.0), (0, 0.0, 0.0), (3, 0.0, 2.0 / 3.0), (1, 1.0, 1.0)]);
+        // The semantic map's own peak is on A's, B's and D's spots (D's lone pixel blurs below
+        // its 2×2 trunk), and on E's trunk, six pixels from its spot.
+        assert!((m.oracle_agreement - 0.75).abs() < 1e-9, "{m:?}");
         assert_eq!(missed_rows(&judged, 8), vec![1, 3, 4]);
         assert_eq!(missed_rows(&judged, 1), vec![1]);
     }

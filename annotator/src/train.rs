@@ -188,11 +188,12 @@ pub fn epoch_batches(positive: &[bool], batch: usize, share: f64, rng: &mut rand
 /// less that middle, normalised to sum 1) and the softmax of the U-Net's logits over the pixels;
 /// 0 when no frame is. Pixel MSE alone is ruled by the dark background once a target is a few
 /// pixels of a faint spot (wool, iron at 64×64): predicting dark everywhere costs it almost nothing.
-pub fn peak_loss(logits: &Tensor, targets: &Tensor) -> Tensor {
+/// `from`: the share of the range above the minimum where the target starts (0.5 above).
+pub fn peak_loss(logits: &Tensor, targets: &Tensor, from: f64) -> Tensor {
     let y = targets.flatten(1, -1);
     let lo = y.amin([1i64].as_slice(), true);
     let range = y.amax([1i64].as_slice(), true) - &lo;
-    let q = (&y - &lo - &range * 0.5).relu();
+    let q = (&y - &lo - &range * from).relu();
     let q = &q / q.sum_dim_intlist([1i64].as_slice(), true, tch::Kind::Float).clamp_min(1e-12);
     let keep = range.ge(crate::eval::FLAT_RANGE as f64).to_kind(tch::Kind::Float).view([-1]);
     let ce = -(q * logits.flatten(1, -1).log_softmax(1, tch::Kind::Float)).sum_dim_intlist([1i64].as_slice(), false, tch::Kind::Float);
@@ -248,7 +249,7 @@ pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSe
         let y = y.to_device(dev);
         let logits = model.net.forward_logits(&unet::normalize(&x, dev), &ids);
         let mse = logits.sigmoid().mse_loss(&y, tch::Reduction::Mean);
-        let loss = if a.train_peak_loss > 0.0 { &mse + peak_loss(&logits, &y) * a.train_peak_loss } else { mse.shallow_clone() };
+        let loss = if a.train_peak_loss > 0.0 { &mse + peak_loss(&logits, &y, a.train_peak_from) * a.train_peak_loss } else { mse.shallow_clone() };
         opt.backward_step(&loss);
         sum += mse.double_value(&[]) * idx.len() as f64;
         n += idx.len();
@@ -355,12 +356,21 @@ mod tests {
         let _ = on.narrow(1, 3, 2).narrow(2, 4, 2).fill_(-2.0);
         let off = dark.copy();
         let _ = off.narrow(1, 10, 2).narrow(2, 10, 2).fill_(-2.0);
-        let l = |logits: &Tensor, y: &Tensor| peak_loss(logits, y).double_value(&[]);
+        let l = |logits: &Tensor, y: &Tensor| peak_loss(logits, y, 0.5).double_value(&[]);
         assert!(l(&on, &y) < l(&dark, &y) && l(&dark, &y) < l(&off, &y), "{} {} {}", l(&on, &y), l(&dark, &y), l(&off, &y));
         assert_eq!(l(&off, &flat), 0.0, "a flat annotation has no peak to learn");
         // In a batch, the flat frame adds nothing.
         let both = (Tensor::cat(&[&on, &off], 0), Tensor::cat(&[&y, &flat], 0));
         assert!((l(&both.0, &both.1) - l(&on, &y)).abs() < 1e-6);
+        // A spot with a shoulder (0.07 beside its 0.12 top: 55 % of the range): the upper half
+        // holds the shoulder, the top fifth does not, so only there a map on the shoulder costs
+        // as much as one on nothing.
+        let _ = y.narrow(1, 5, 1).narrow(2, 4, 2).fill_(0.07);
+        let shoulder = dark.copy();
+        let _ = shoulder.narrow(1, 5, 1).narrow(2, 4, 2).fill_(-2.0);
+        let at = |logits: &Tensor, from| peak_loss(logits, &y, from).double_value(&[]);
+        assert!(at(&shoulder, 0.5) < at(&dark, 0.5), "{} {}", at(&shoulder, 0.5), at(&dark, 0.5));
+        assert!(at(&shoulder, 0.8) >= at(&dark, 0.8) - 1e-6 && at(&on, 0.8) < at(&dark, 0.8), "{} {}", at(&shoulder, 0.8), at(&dark, 0.8));
     }
 
     #[test]

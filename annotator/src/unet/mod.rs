@@ -2,7 +2,7 @@
 //! features are fused with the instruction at every scale, and a sigmoid affordance map out.
 
 mod fusion;
-mod smooth;
+pub(crate) mod smooth;
 mod swin;
 
 pub use fusion::TextFusion;
@@ -107,16 +107,17 @@ struct PixelPath {
 }
 
 impl PixelPath {
-    fn new(p: nn::Path, channels: i64, embed: i64) -> Self {
+    /// `inputs`: the channels it reads, the image's 3 or a stem's.
+    fn new(p: nn::Path, inputs: i64, channels: i64, embed: i64) -> Self {
         let c = nn::ConvConfig { padding: 1, ..Default::default() };
         Self {
-            conv1: nn::conv2d(&p / "conv1", 3, channels, 3, c),
+            conv1: nn::conv2d(&p / "conv1", inputs, channels, 3, c),
             conv2: nn::conv2d(&p / "conv2", channels, channels, 3, c),
             join: nn::linear(&p / "join", embed + channels, embed, Default::default()),
         }
     }
 
-    /// `images` [B, 3, S, S], `x` the decoder's output [B, S, S, C] → [B, S, S, C].
+    /// `images` [B, 3 or the stem's channels, S, S], `x` the decoder's output [B, S, S, C] → [B, S, S, C].
     fn forward(&self, images: &Tensor, x: &Tensor) -> Tensor {
         let f = self.conv2.forward(&self.conv1.forward(images).gelu("none")).gelu("none").permute([0, 2, 3, 1]);
         self.join.forward(&Tensor::cat(&[x, &f], 3)).gelu("none")
@@ -150,7 +151,9 @@ impl UNet {
             dec: (0..stages - 1).map(|s| blocks(p / "dec" / s, s)).collect(),
             final_norm: ln(p / "final_norm", cfg.embed),
             final_expand: PatchExpand::new(p / "final_expand", cfg.embed, cfg.patch, cfg.embed),
-            pixel: (cfg.pixel > 0).then(|| PixelPath::new(p / "pixel", cfg.pixel, cfg.embed)),
+            // With a stem it reads the stem's features, which are at the map's size and have seen
+            // the frame at twice it.
+            pixel: (cfg.pixel > 0).then(|| PixelPath::new(p / "pixel", if cfg.stem > 0 { cfg.stem } else { 3 }, cfg.pixel, cfg.embed)),
             head: nn::linear(p / "head", cfg.embed, 1, nn::LinearConfig { bias: false, ..Default::default() }),
             smooth: Smooth::new(cfg.smooth, p.device()),
         }
@@ -196,7 +199,7 @@ impl UNet {
         }
         let mut x = self.final_expand.forward(&self.final_norm.forward(&x));
         if let Some(p) = &self.pixel {
-            x = p.forward(images, &x);
+            x = p.forward(&pixels, &x);
         }
         let logits = self.head.forward(&x).squeeze_dim(3);
         match &self.smooth {

@@ -11,7 +11,7 @@ fn ids(s: &str, b: i64) -> Tensor {
 
 #[test]
 fn maps_have_the_input_size_and_lie_in_0_1() {
-    for (pixel, smooth, stem) in [(0, 0.0, 0), (4, 0.0, 0), (0, 1.5, 0), (0, 0.0, 8)] {
+    for (pixel, smooth, stem) in [(0, 0.0, 0), (4, 0.0, 0), (0, 1.5, 0), (0, 0.0, 8), (4, 0.0, 8)] {
         tch::manual_seed(0);
         let cfg = UNetConfig { pixel, smooth, stem, ..tiny() };
         let m = Model::new(&cfg, Device::Cpu);

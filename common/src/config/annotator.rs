@@ -80,7 +80,8 @@ pub struct AnnotatorConfig {
     pub unet_embed: usize,
     /// Channels of a full-resolution path of two 3×3 convolutions on the input pixels, joined with
     /// the decoder's output before the head (not in the paper: its Swin-Unet sees pixels only in
-    /// patches). 0 = none, the paper's network.
+    /// patches). With `unet_stem` it reads the stem's features instead of the pixels. 0 = none,
+    /// the paper's network.
     pub unet_pixel: usize,
     /// Channels of a stride-2 3×3 convolution (and GELU) on the frame resized to twice
     /// `unet_input`, before the patch embedding; the map stays `unet_input` (not in the paper).
@@ -116,6 +117,9 @@ pub struct AnnotatorConfig {
     /// half of a non-flat annotation and the softmax of the U-Net's logits over the pixels
     /// (`train::peak_loss`). 0 = the reference's plain MSE.
     pub train_peak_loss: f64,
+    /// Where the peak loss's target starts, as a share of the annotation's range above its
+    /// minimum: 0.5 is the upper half; 0.8 is the top fifth, eval's top region.
+    pub train_peak_from: f64,
     /// Training augmentation beside the flips: each frame is cropped to a random square of
     /// (1 − u · train_zoom) of its side (u uniform in [0, 1)) at a random place and resized back,
     /// its annotation alike: the zoom of walking toward a place, and shifts by parts of a patch.
@@ -181,6 +185,7 @@ impl Default for AnnotatorConfig {
             train_seed: 1234,
             train_positive_share: 0.0,
             train_peak_loss: 0.0,
+            train_peak_from: 0.5,
             train_zoom: 0.0,
             torch_threads: 1,
             strip_frames: 6,
@@ -270,8 +275,8 @@ impl AnnotatorConfig {
         if !(self.unet_smooth >= 0.0 && self.unet_smooth <= 8.0) {
             return bad("unet_smooth", self.unet_smooth.to_string(), "in [0, 8] pixels (0 = none)");
         }
-        if self.unet_stem > 256 || (self.unet_stem > 0 && self.unet_pixel > 0) {
-            return bad("unet_stem", self.unet_stem.to_string(), "0 (none) to 256 channels, and 0 while annotator.unet_pixel is set");
+        if self.unet_stem > 256 {
+            return bad("unet_stem", self.unet_stem.to_string(), "0 (none) to 256 channels");
         }
         if self.unet_pixel > 256 {
             return bad("unet_pixel", self.unet_pixel.to_string(), "0 (none) to 256 channels");
@@ -284,6 +289,9 @@ impl AnnotatorConfig {
         }
         if !(self.train_peak_loss >= 0.0 && self.train_peak_loss <= 100.0) {
             return bad("train_peak_loss", self.train_peak_loss.to_string(), "in [0, 100] (0 = plain MSE)");
+        }
+        if !(self.train_peak_from >= 0.0 && self.train_peak_from <= 0.95) {
+            return bad("train_peak_from", self.train_peak_from.to_string(), "in [0, 0.95]");
         }
         if !(self.train_zoom >= 0.0 && self.train_zoom <= 0.9) {
             return bad("train_zoom", self.train_zoom.to_string(), "in [0, 0.9] (0 = flips only)");

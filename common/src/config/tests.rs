@@ -53,8 +53,10 @@ fn impossible_values_are_refused() {
     assert!(e.contains("annotator.train_zoom") && e.contains("0.95") && e.contains("[0, 0.9]"), "{e}");
     let e = Config::load(None, None, &["annotator.unet_smooth=-1".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_smooth") && e.contains("-1") && e.contains("[0, 8]"), "{e}");
-    let e = Config::load(None, None, &["annotator.unet_stem=8".into(), "annotator.unet_pixel=8".into()]).unwrap_err().to_string();
-    assert!(e.contains("annotator.unet_stem") && e.contains("unet_pixel"), "{e}");
+    let e = Config::load(None, None, &["annotator.train_peak_from=1".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.train_peak_from") && e.contains("[0, 0.95]"), "{e}");
+    let e = Config::load(None, None, &["annotator.unet_stem=300".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.unet_stem") && e.contains("300"), "{e}");
     let e = Config::load(None, None, &["annotator.unet_pixel=300".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_pixel") && e.contains("300"), "{e}");
     let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
@@ -81,7 +83,7 @@ fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
     };
     let base = fp(&[]);
     assert_eq!(base, fp(&[]), "the same settings give the same hash");
-    for changed in ["annotator.epochs=5", "annotator.grid=7", "world.task=\"wool\"", "world.size_x=128", "annotator.unet_embed=16", "annotator.train_zoom=0.1", "annotator.unet_pixel=8", "annotator.unet_smooth=1.5", "annotator.unet_stem=16"] {
+    for changed in ["annotator.epochs=5", "annotator.grid=7", "world.task=\"wool\"", "world.size_x=128", "annotator.unet_embed=16", "annotator.train_zoom=0.1", "annotator.unet_pixel=8", "annotator.unet_smooth=1.5", "annotator.unet_stem=16", "annotator.train_peak_from=0.8"] {
         assert_ne!(base, fp(&[changed]), "{changed} must change the hash");
     }
     for same in ["annotator.serve_workers=1", "annotator.torch_threads=2", "annotator.strip_frames=2", "actor.count=4", "model.deter=128"] {
