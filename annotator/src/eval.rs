@@ -4,6 +4,7 @@
 use crate::dataset::{Layout, Split};
 use crate::fuse::peak;
 use crate::train::{self, LabelledSet};
+use crate::unet::smooth::Smooth;
 use crate::unet::{self, Model};
 use anyhow::{Context, Result};
 use common::config::Config;
@@ -90,9 +91,8 @@ pub(crate) fn class_share(semantic: &[u8], w: usize, h: usize, s: usize, class: 
     hits.iter().zip(&all).map(|(&a, &n)| a as f32 / n.max(1) as f32).collect()
 }
 
-/// Whether the peak of the blurred target mask lies in `top`.
-fn oracle_hit(share: Vec<f32>, s: usize, top: &[bool]) -> bool {
-    let blur = crate::unet::smooth::Smooth::new(ORACLE_SIGMA, tch::Device::Cpu).expect("σ > 0");
+/// Whether the peak of the target mask, blurred by `blur`, lies in `top`.
+fn oracle_hit(blur: &Smooth, share: Vec<f32>, s: usize, top: &[bool]) -> bool {
     let m = blur.forward(&Tensor::from_slice(&share).view([1, s as i64, s as i64]));
     let (x, y) = peak(&Vec::<f32>::try_from(m.flatten(0, -1)).expect("f32 map"), s);
     top[y * s + x]
@@ -145,6 +145,7 @@ pub(crate) fn class_under(semantic: &[u8], w: usize, h: usize, s: usize, (x, y):
 /// Every frame of the set against its predicted map.
 pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
     let s = pred.size()[1] as usize;
+    let blur = Smooth::new(ORACLE_SIGMA, tch::Device::Cpu).expect("σ > 0");
     (0..set.len())
         .map(|i| {
             let p = Vec::<f32>::try_from(pred.get(i as i64).flatten(0, -1)).expect("f32 map");
@@ -156,7 +157,7 @@ pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
                 Some(sm) => {
                     let (w, h) = (sm.meta.width as usize, sm.meta.height as usize);
                     let under = |cell| class_under(&sm.semantic, w, h, s, cell) == target;
-                    let oracle = oracle_hit(class_share(&sm.semantic, w, h, s, target), s, &top);
+                    let oracle = oracle_hit(&blur, class_share(&sm.semantic, w, h, s, target), s, &top);
                     (Some(fill(&sm.semantic, target)), Some(under((x, y))), Some((0..s * s).any(|k| top[k] && under((k % s, k / s)))), Some(oracle))
                 }
                 None => (None, None, None, None),

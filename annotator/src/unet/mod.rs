@@ -51,6 +51,15 @@ impl UNetConfig {
         }
     }
 
+    /// Channels of what the patch embedding and the pixel path read: the image's 3, or the stem's.
+    fn pixel_channels(&self) -> i64 {
+        if self.stem > 0 {
+            self.stem
+        } else {
+            3
+        }
+    }
+
     /// A one-stage network on 32×32 maps for unit tests, smaller than any preset.
     #[cfg(test)]
     pub(crate) fn unit_test() -> Self {
@@ -140,7 +149,7 @@ impl UNet {
             // A stride-2 convolution with a nonlinearity sees each input pixel before the tokens
             // average it away: an ore block's spots are one or two pixels at 128 and a tint at 64.
             stem: (cfg.stem > 0).then(|| nn::conv2d(p / "stem", 3, cfg.stem, 3, nn::ConvConfig { stride: 2, padding: 1, ..Default::default() })),
-            embed: nn::conv2d(p / "embed", if cfg.stem > 0 { cfg.stem } else { 3 }, cfg.embed, cfg.patch, conv),
+            embed: nn::conv2d(p / "embed", cfg.pixel_channels(), cfg.embed, cfg.patch, conv),
             embed_norm: ln(p / "embed_norm", cfg.embed),
             enc: (0..stages).map(|s| blocks(p / "enc" / s, s)).collect(),
             fusions: (0..stages).map(|s| TextFusion::new(p / "fuse" / s, dim(s), cfg.text_dim, cfg.heads[s])).collect(),
@@ -153,7 +162,7 @@ impl UNet {
             final_expand: PatchExpand::new(p / "final_expand", cfg.embed, cfg.patch, cfg.embed),
             // With a stem it reads the stem's features, which are at the map's size and have seen
             // the frame at twice it.
-            pixel: (cfg.pixel > 0).then(|| PixelPath::new(p / "pixel", if cfg.stem > 0 { cfg.stem } else { 3 }, cfg.pixel, cfg.embed)),
+            pixel: (cfg.pixel > 0).then(|| PixelPath::new(p / "pixel", cfg.pixel_channels(), cfg.pixel, cfg.embed)),
             head: nn::linear(p / "head", cfg.embed, 1, nn::LinearConfig { bias: false, ..Default::default() }),
             smooth: Smooth::new(cfg.smooth, p.device()),
         }
