@@ -31,6 +31,10 @@ pub struct UNetConfig {
     /// patch embedding, 0 = none (checkpoints from before it have none).
     #[serde(default)]
     pub stem: i64,
+    /// Channels of the learned position map the pixel path reads, 0 = none (checkpoints from
+    /// before it have none).
+    #[serde(default)]
+    pub pos: i64,
     /// σ of the logits' fixed blur in map pixels, 0 = none (checkpoints from before it have none).
     #[serde(default)]
     pub smooth: f64,
@@ -63,7 +67,7 @@ impl UNetConfig {
     /// A one-stage network on 32×32 maps for unit tests, smaller than any preset.
     #[cfg(test)]
     pub(crate) fn unit_test() -> Self {
-        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, smooth: 0.0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
+        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, pos: 0, smooth: 0.0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
     }
 
     pub fn new(c: &AnnotatorConfig) -> Self {
@@ -74,6 +78,7 @@ impl UNetConfig {
             pixel: c.unet_pixel as i64,
             smooth: c.unet_smooth,
             stem: c.unet_stem as i64,
+            pos: c.unet_pos as i64,
             depths: c.unet_depths.iter().map(|&d| d as i64).collect(),
             heads: c.unet_heads.iter().map(|&d| d as i64).collect(),
             window: c.unet_window as i64,
@@ -110,17 +115,21 @@ pub struct UNet {
 /// tokens alone.
 #[derive(Debug)]
 struct PixelPath {
+    /// [1, P, S, S], read beside the input; None without `pos`.
+    pos: Option<Tensor>,
     conv1: nn::Conv2D,
     conv2: nn::Conv2D,
     join: nn::Linear,
 }
 
 impl PixelPath {
-    /// `inputs`: the channels it reads, the image's 3 or a stem's.
-    fn new(p: nn::Path, inputs: i64, channels: i64, embed: i64) -> Self {
+    /// `inputs`: the channels it reads, the image's 3 or a stem's; `pos` channels of a learned
+    /// position map of side `side`.
+    fn new(p: nn::Path, inputs: i64, channels: i64, embed: i64, pos: i64, side: i64) -> Self {
         let c = nn::ConvConfig { padding: 1, ..Default::default() };
         Self {
-            conv1: nn::conv2d(&p / "conv1", inputs, channels, 3, c),
+            pos: (pos > 0).then(|| p.var("pos", &[1, pos, side, side], nn::Init::Randn { mean: 0.0, stdev: 0.02 })),
+            conv1: nn::conv2d(&p / "conv1", inputs + pos, channels, 3, c),
             conv2: nn::conv2d(&p / "conv2", channels, channels, 3, c),
             join: nn::linear(&p / "join", embed + channels, embed, Default::default()),
         }
@@ -128,7 +137,11 @@ impl PixelPath {
 
     /// `images` [B, 3 or the stem's channels, S, S], `x` the decoder's output [B, S, S, C] → [B, S, S, C].
     fn forward(&self, images: &Tensor, x: &Tensor) -> Tensor {
-        let f = self.conv2.forward(&self.conv1.forward(images).gelu("none")).gelu("none").permute([0, 2, 3, 1]);
+        let input = match &self.pos {
+            Some(pos) => Tensor::cat(&[images, &pos.expand([images.size()[0], -1, -1, -1], false)], 1),
+            None => images.shallow_clone(),
+        };
+        let f = self.conv2.forward(&self.conv1.forward(&input).gelu("none")).gelu("none").permute([0, 2, 3, 1]);
         self.join.forward(&Tensor::cat(&[x, &f], 3)).gelu("none")
     }
 }
@@ -162,7 +175,7 @@ impl UNet {
             final_expand: PatchExpand::new(p / "final_expand", cfg.embed, cfg.patch, cfg.embed),
             // With a stem it reads the stem's features, which are at the map's size and have seen
             // the frame at twice it.
-            pixel: (cfg.pixel > 0).then(|| PixelPath::new(p / "pixel", cfg.pixel_channels(), cfg.pixel, cfg.embed)),
+            pixel: (cfg.pixel > 0).then(|| PixelPath::new(p / "pixel", cfg.pixel_channels(), cfg.pixel, cfg.embed, cfg.pos, cfg.input)),
             head: nn::linear(p / "head", cfg.embed, 1, nn::LinearConfig { bias: false, ..Default::default() }),
             smooth: Smooth::new(cfg.smooth, p.device()),
         }

@@ -11,16 +11,16 @@ fn ids(s: &str, b: i64) -> Tensor {
 
 #[test]
 fn maps_have_the_input_size_and_lie_in_0_1() {
-    for (pixel, smooth, stem) in [(0, 0.0, 0), (4, 0.0, 0), (0, 1.5, 0), (0, 0.0, 8), (4, 0.0, 8)] {
+    for (pixel, smooth, stem, pos) in [(0, 0.0, 0, 0), (4, 0.0, 0, 0), (0, 1.5, 0, 0), (0, 0.0, 8, 0), (4, 0.0, 8, 0), (4, 0.0, 0, 2), (4, 0.0, 8, 2)] {
         tch::manual_seed(0);
-        let cfg = UNetConfig { pixel, smooth, stem, ..tiny() };
+        let cfg = UNetConfig { pixel, smooth, stem, pos, ..tiny() };
         let m = Model::new(&cfg, Device::Cpu);
         // A stem reads the frame at twice the map's side.
         let side = if stem > 0 { 64 } else { 32 };
         assert_eq!(cfg.image_side(), side);
         let x = Tensor::randint(255, [3, 3, side, side], (Kind::Uint8, Device::Cpu));
         let y = m.predict(&x, &ids("Cut a tree.", 3));
-        assert_eq!(y.size(), [3, 32, 32], "pixel path {pixel}, smooth {smooth}");
+        assert_eq!(y.size(), [3, 32, 32], "pixel path {pixel}, smooth {smooth}, pos {pos}");
         assert!(y.min().double_value(&[]) > 0.0 && y.max().double_value(&[]) < 1.0, "pixel path {pixel}, smooth {smooth}");
     }
 }

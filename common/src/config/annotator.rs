@@ -87,6 +87,12 @@ pub struct AnnotatorConfig {
     /// `unet_input`, before the patch embedding; the map stays `unet_input` (not in the paper).
     /// 0 = none: the frame is resized to `unet_input`, as the reference does.
     pub unet_stem: usize,
+    /// Channels of a learned map of the image's positions (one vector per map pixel) that the
+    /// pixel path reads beside its input (not in the paper). The annotation's cells are fixed in
+    /// the frame (the exploration windows' edges), so where a small target's peak falls depends on
+    /// where it sits among them, which convolutions and windowed attention cannot see. Needs
+    /// `unet_pixel`. 0 = none.
+    pub unet_pos: usize,
     /// σ, in pixels of the map, of a fixed Gaussian blur of the U-Net's logits before the sigmoid
     /// (not in the paper): the annotations are smooth blobs, and a map expanded from 4×4-pixel
     /// tokens jitters from pixel to pixel, which moves its peak off the blob's top. 0 = none.
@@ -174,6 +180,7 @@ impl Default for AnnotatorConfig {
             unet_pixel: 0,
             unet_smooth: 0.0,
             unet_stem: 0,
+            unet_pos: 0,
             unet_depths: vec![2, 2, 2],
             unet_heads: vec![2, 4, 8],
             unet_window: 4,
@@ -280,6 +287,12 @@ impl AnnotatorConfig {
         }
         if self.unet_pixel > 256 {
             return bad("unet_pixel", self.unet_pixel.to_string(), "0 (none) to 256 channels");
+        }
+        if self.unet_pos > 64 {
+            return bad("unet_pos", self.unet_pos.to_string(), "0 (none) to 64 channels");
+        }
+        if self.unet_pos > 0 && self.unet_pixel == 0 {
+            return bad("unet_pos", self.unet_pos.to_string(), "0 unless unet_pixel is set (the pixel path reads it)");
         }
         if self.unet_window == 0 || self.text_dim == 0 || self.text_max_tokens == 0 || self.batch == 0 {
             return bad("unet_window/text_dim/text_max_tokens/batch", "0".into(), "at least 1");

@@ -59,6 +59,9 @@ fn impossible_values_are_refused() {
     assert!(e.contains("annotator.unet_stem") && e.contains("300"), "{e}");
     let e = Config::load(None, None, &["annotator.unet_pixel=300".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_pixel") && e.contains("300"), "{e}");
+    let e = Config::load(None, None, &["annotator.unet_pos=8".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.unet_pos") && e.contains("unet_pixel"), "{e}");
+    Config::load(None, None, &["annotator.unet_pos=8".into(), "annotator.unet_pixel=8".into()]).unwrap();
     let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
     assert!(e.contains("section.key=value"), "{e}");
     let e = Config::load(None, None, &["replay.reward_share=1.5".into()]).unwrap_err().to_string();
@@ -86,6 +89,7 @@ fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
     for changed in ["annotator.epochs=5", "annotator.grid=7", "world.task=\"wool\"", "world.size_x=128", "annotator.unet_embed=16", "annotator.train_zoom=0.1", "annotator.unet_pixel=8", "annotator.unet_smooth=1.5", "annotator.unet_stem=16", "annotator.train_peak_from=0.8"] {
         assert_ne!(base, fp(&[changed]), "{changed} must change the hash");
     }
+    assert_ne!(fp(&["annotator.unet_pixel=8"]), fp(&["annotator.unet_pixel=8", "annotator.unet_pos=4"]), "unet_pos must change the hash");
     for same in ["annotator.serve_workers=1", "annotator.torch_threads=2", "annotator.strip_frames=2", "actor.count=4", "model.deter=128"] {
         assert_eq!(base, fp(&[same]), "{same} must not change the hash");
     }
