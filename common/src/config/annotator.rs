@@ -91,7 +91,7 @@ pub struct AnnotatorConfig {
     /// pixel path reads beside its input (not in the paper). The annotation's cells are fixed in
     /// the frame (the exploration windows' edges), so where a small target's peak falls depends on
     /// where it sits among them, which convolutions and windowed attention cannot see. Needs
-    /// `unet_pixel`. 0 = none.
+    /// `unet_pixel`; `train_zoom` moves frames against those cells, so pair it with 0. 0 = none.
     pub unet_pos: usize,
     /// σ, in pixels of the map, of a fixed Gaussian blur of the U-Net's logits before the sigmoid
     /// (not in the paper): the annotations are smooth blobs, and a map expanded from 4×4-pixel
