@@ -223,17 +223,14 @@ pub fn read_labels(path: &Path) -> Result<Vec<Label>> {
 }
 
 /// Frames and labels of every labelled part of `split`, paired (checked by index).
-pub fn read_labelled(layout: &Layout, task: TaskKind, split: Split) -> Result<Vec<(Sample, Label)>> {
-    let mut out = Vec::new();
-    for p in layout.labelled_parts(task, split) {
-        let frames = read_frames(&layout.frames(task, split, p))?;
-        let labels = read_labels(&layout.labels(task, split, p))?;
-        if frames.len() != labels.len() || frames.iter().zip(&labels).any(|(f, l)| f.meta.index != l.meta.index) {
-            bail!("{}: labels do not match the frames (re-run annotate)", layout.labels(task, split, p).display());
-        }
-        out.extend(frames.into_iter().zip(labels));
+/// The frames of one part with their labels, checked to match.
+pub fn read_labelled_part(layout: &Layout, task: TaskKind, split: Split, part: usize) -> Result<Vec<(Sample, Label)>> {
+    let frames = read_frames(&layout.frames(task, split, part))?;
+    let labels = read_labels(&layout.labels(task, split, part))?;
+    if frames.len() != labels.len() || frames.iter().zip(&labels).any(|(f, l)| f.meta.index != l.meta.index) {
+        bail!("{}: labels do not match the frames (re-run annotate)", layout.labels(task, split, part).display());
     }
-    Ok(out)
+    Ok(frames.into_iter().zip(labels).collect())
 }
 
 pub fn to_u8(map: &[f32]) -> Vec<u8> {

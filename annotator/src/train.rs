@@ -52,42 +52,71 @@ impl LabelledSet {
 
     /// From in-memory tuples (tests, synthetic data): frame, its task, its map in [0, 1].
     pub fn from_parts(items: Vec<(Sample, TaskKind, Vec<f32>)>, cfg: &UNetConfig, keep_samples: bool) -> Self {
-        let (s, side) = (cfg.input, cfg.image_side());
-        let mut images = Vec::new();
-        let mut targets = Vec::new();
-        let mut ids = Vec::new();
-        let mut tasks = Vec::new();
-        let (mut samples, mut labels) = (Vec::new(), Vec::new());
+        let mut b = SetBuilder::new(cfg, keep_samples);
+        b.push(items);
+        b.finish()
+    }
+
+    /// Part by part, so that only one part's frames at render resolution are in memory at a time
+    /// (20,000 of them whole are ≈ 6.5 GB; the set's own tensors a fifth of that).
+    pub fn load(layout: &Layout, tasks: &[TaskKind], split: Split, cfg: &UNetConfig, keep_samples: bool) -> Result<Self> {
+        let mut b = SetBuilder::new(cfg, keep_samples);
+        for &task in tasks {
+            let before = b.tasks.len();
+            for p in layout.labelled_parts(task, split) {
+                let pairs = dataset::read_labelled_part(layout, task, split, p)?;
+                b.push(pairs.into_iter().map(|(s, l)| (s, task, l.map.iter().map(|&v| v as f32 / 255.0).collect())).collect());
+            }
+            if b.tasks.len() == before {
+                bail!("no annotated {} frames for task {task} under {}: run `annotator collect` and `annotator annotate`", split.name(), layout.root.display());
+            }
+        }
+        Ok(b.finish())
+    }
+}
+
+/// Accumulates a [`LabelledSet`]: each pushed batch of frames is resized into tensors at once
+/// and, unless `keep_samples`, dropped.
+struct SetBuilder<'a> {
+    cfg: &'a UNetConfig,
+    keep_samples: bool,
+    images: Vec<Tensor>,
+    targets: Vec<Tensor>,
+    ids: Vec<Tensor>,
+    tasks: Vec<TaskKind>,
+    samples: Vec<Sample>,
+    labels: Vec<Vec<f32>>,
+}
+
+impl<'a> SetBuilder<'a> {
+    fn new(cfg: &'a UNetConfig, keep_samples: bool) -> Self {
+        Self { cfg, keep_samples, images: Vec::new(), targets: Vec::new(), ids: Vec::new(), tasks: Vec::new(), samples: Vec::new(), labels: Vec::new() }
+    }
+
+    fn push(&mut self, items: Vec<(Sample, TaskKind, Vec<f32>)>) {
+        let (s, side) = (self.cfg.input, self.cfg.image_side());
         for chunk in items.chunks(64) {
             let frames: Vec<(&[u8], usize, usize)> = chunk.iter().map(|(x, _, _)| (&x.rgb[..], x.meta.width as usize, x.meta.height as usize)).collect();
-            images.push(unet::resize_frames(&frames, side));
+            self.images.push(unet::resize_frames(&frames, side));
             for (x, task, map) in chunk {
                 let (w, h) = (x.meta.width as i64, x.meta.height as i64);
                 let m = Tensor::from_slice(map).view([1, 1, h, w]);
-                targets.push(unet::resize(&m, s, s).view([1, s, s]).clamp(0.0, 1.0));
-                ids.push(Tensor::from_slice(&tokenize(task.instruction(), cfg.max_tokens as usize)).view([1, -1]));
-                tasks.push(*task);
+                self.targets.push(unet::resize(&m, s, s).view([1, s, s]).clamp(0.0, 1.0));
+                self.ids.push(Tensor::from_slice(&tokenize(task.instruction(), self.cfg.max_tokens as usize)).view([1, -1]));
+                self.tasks.push(*task);
             }
         }
-        for (x, _, map) in items {
-            if keep_samples {
-                samples.push(x);
-                labels.push(map);
+        if self.keep_samples {
+            for (x, _, map) in items {
+                self.samples.push(x);
+                self.labels.push(map);
             }
         }
-        Self { images: Tensor::cat(&images, 0), targets: Tensor::cat(&targets, 0), ids: Tensor::cat(&ids, 0), tasks, samples, labels }
     }
 
-    pub fn load(layout: &Layout, tasks: &[TaskKind], split: Split, cfg: &UNetConfig, keep_samples: bool) -> Result<Self> {
-        let mut items = Vec::new();
-        for &task in tasks {
-            let pairs = dataset::read_labelled(layout, task, split)?;
-            if pairs.is_empty() {
-                bail!("no annotated {} frames for task {task} under {}: run `annotator collect` and `annotator annotate`", split.name(), layout.root.display());
-            }
-            items.extend(pairs.into_iter().map(|(s, l)| (s, task, l.map.iter().map(|&v| v as f32 / 255.0).collect())));
-        }
-        Ok(Self::from_parts(items, cfg, keep_samples))
+    fn finish(self) -> LabelledSet {
+        let cat = |v: Vec<Tensor>| if v.is_empty() { Tensor::zeros([0], (tch::Kind::Float, Device::Cpu)) } else { Tensor::cat(&v, 0) };
+        LabelledSet { images: cat(self.images), targets: cat(self.targets), ids: cat(self.ids), tasks: self.tasks, samples: self.samples, labels: self.labels }
     }
 }
 
@@ -418,5 +447,47 @@ mod tests {
             all.sort();
             assert_eq!(all, (0..100).collect::<Vec<i64>>());
         }
+    }
+
+    #[test]
+    fn loading_part_by_part_gives_the_set_of_all_frames_at_once() {
+        use crate::dataset::{FrameMeta, Label};
+        let dir = tempfile::tempdir().unwrap();
+        let layout = Layout::new(dir.path());
+        let (w, h) = (20usize, 12usize);
+        let task = TaskKind::Iron;
+        let mut all = Vec::new();
+        // Parts of 70 frames, so that they cross the 64-frame resize chunks.
+        for part in 0..3u32 {
+            let mut samples = Vec::new();
+            let mut labels = Vec::new();
+            for k in 0..70u32 {
+                let i = part * 70 + k;
+                let meta = FrameMeta { task: "iron".into(), split: Split::Train, part, index: i, seed: 1, step: i, width: w as u32, height: h as u32 };
+                let rgb: Vec<u8> = (0..w * h * 3).map(|j| ((j as u32 * 7 + i * 13) % 251) as u8).collect();
+                let map: Vec<u8> = (0..w * h).map(|j| ((j as u32 + i) % 256) as u8).collect();
+                samples.push(Sample { meta: meta.clone(), rgb, semantic: vec![(i % 5) as u8; w * h] });
+                labels.push(Label { meta, map });
+            }
+            dataset::write_frames(&layout.frames(task, Split::Train, part as usize), &samples).unwrap();
+            dataset::write_labels(&layout.labels(task, Split::Train, part as usize), &labels).unwrap();
+            all.extend(samples.into_iter().zip(labels).map(|(s, l)| (s, task, l.map.iter().map(|&v| v as f32 / 255.0).collect::<Vec<f32>>())));
+        }
+        let cfg = UNetConfig::unit_test();
+        let whole = LabelledSet::from_parts(all, &cfg, true);
+        for keep in [true, false] {
+            let parts = LabelledSet::load(&layout, &[task], Split::Train, &cfg, keep).unwrap();
+            assert_eq!(parts.len(), 210);
+            assert!(parts.images.equal(&whole.images) && parts.targets.equal(&whole.targets) && parts.ids.equal(&whole.ids));
+            assert_eq!(parts.tasks, whole.tasks);
+            if keep {
+                assert_eq!(parts.labels, whole.labels);
+                assert!(parts.samples.iter().zip(&whole.samples).all(|(a, b)| a.meta == b.meta && a.rgb == b.rgb && a.semantic == b.semantic));
+            } else {
+                assert!(parts.samples.is_empty() && parts.labels.is_empty());
+            }
+        }
+        let err = LabelledSet::load(&layout, &[task, TaskKind::Wool], Split::Train, &cfg, false).err().expect("wool has no frames");
+        assert!(err.to_string().contains("no annotated train frames for task wool"), "{err}");
     }
 }
