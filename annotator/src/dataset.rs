@@ -222,8 +222,7 @@ pub fn read_labels(path: &Path) -> Result<Vec<Label>> {
         .collect()
 }
 
-/// Frames and labels of every labelled part of `split`, paired (checked by index).
-/// The frames of one part with their labels, checked to match.
+/// The frames of one labelled part with their labels, paired (checked by index).
 pub fn read_labelled_part(layout: &Layout, task: TaskKind, split: Split, part: usize) -> Result<Vec<(Sample, Label)>> {
     let frames = read_frames(&layout.frames(task, split, part))?;
     let labels = read_labels(&layout.labels(task, split, part))?;
