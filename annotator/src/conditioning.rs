@@ -34,15 +34,25 @@ fn peak_on(map: &Tensor, semantic: &[u8], w: usize, h: usize, class: u8) -> bool
 
 /// What the measurement reads of a labelled set: the U-Net's input images and each frame's
 /// semantic map with its size (a set's frames and annotations at render size are not kept).
+#[derive(Default)]
 pub struct Views {
-    images: Tensor,
+    images: Vec<Tensor>,
     semantic: Vec<(Vec<u8>, usize, usize)>,
+}
+
+impl Views {
+    /// Adds a set's frames (one part of a task's, as eval reads them).
+    pub fn push(&mut self, set: LabelledSet) {
+        self.semantic.extend(set.samples.into_iter().map(|s| (s.semantic, s.meta.width as usize, s.meta.height as usize)));
+        self.images.push(set.images);
+    }
 }
 
 impl From<LabelledSet> for Views {
     fn from(set: LabelledSet) -> Self {
-        let semantic = set.samples.into_iter().map(|s| (s.semantic, s.meta.width as usize, s.meta.height as usize)).collect();
-        Self { images: set.images, semantic }
+        let mut v = Self::default();
+        v.push(set);
+        v
     }
 }
 
@@ -60,7 +70,7 @@ pub fn measure(model: &Model, views: &[Views], tasks: &[TaskKind]) -> Vec<PairCo
                 if rows.is_empty() {
                     continue;
                 }
-                let images = v.images.index_select(0, &Tensor::from_slice(&rows));
+                let images = Tensor::cat(&v.images, 0).index_select(0, &Tensor::from_slice(&rows));
                 let (ma, mb) = (model.predict(&images, &ids(a, rows.len())), model.predict(&images, &ids(b, rows.len())));
                 for (r, &k) in rows.iter().enumerate() {
                     let (semantic, w, h) = &v.semantic[k as usize];

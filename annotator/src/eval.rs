@@ -1,7 +1,8 @@
 //! Held-out evaluation of the U-Net against the annotations: MSE, and the share of frames whose
 //! U-Net peak lies in the annotation's top region; plus a (frame | annotation | U-Net map) strip.
 
-use crate::dataset::{Layout, Split};
+use crate::conditioning::Views;
+use crate::dataset::{Layout, Sample, Split};
 use crate::fuse::peak;
 use crate::train::{self, LabelledSet};
 use crate::unet::smooth::Smooth;
@@ -167,8 +168,7 @@ pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
         .collect()
 }
 
-pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor, judged: &[Judged]) -> Metrics {
-    let mse = pred.mse_loss(&set.targets, tch::Reduction::Mean).double_value(&[]);
+pub fn metrics(task: &str, mse: f64, judged: &[Judged]) -> Metrics {
     let (mut agree, mut peaked, mut agree_peaked, mut with_target, mut on_target) = (0, 0, 0, 0, 0);
     let (mut plain, mut agree_plain) = (0, 0);
     let (mut misses, mut miss_on, mut miss_near, mut top_target, mut oracle) = (0, 0, 0, 0, 0);
@@ -210,9 +210,9 @@ pub fn metrics(task: &str, set: &LabelledSet, pred: &Tensor, judged: &[Judged]) 
         .collect();
     Metrics {
         task: task.into(),
-        frames: set.len(),
+        frames: judged.len(),
         mse,
-        peak_agreement: share(agree, set.len()),
+        peak_agreement: share(agree, judged.len()),
         peaked_frames: peaked,
         peak_agreement_peaked: share(agree_peaked, peaked),
         unet_peak_on_target: share(on_target, with_target),
@@ -243,19 +243,33 @@ fn gray(v: f32) -> [u8; 3] {
     [g, g, g]
 }
 
+/// One row of a strip: a frame, its annotation at frame resolution and the U-Net's map [S, S].
+pub struct StripRow {
+    pub sample: Sample,
+    pub label: Vec<f32>,
+    pub map: Tensor,
+}
+
+impl StripRow {
+    fn of(set: &LabelledSet, pred: &Tensor, i: usize) -> Self {
+        Self { sample: set.samples[i].clone(), label: set.labels[i].clone(), map: pred.get(i as i64).copy() }
+    }
+}
+
 /// Rows of (frame | annotation | U-Net map) at frame resolution.
-pub fn write_strip(path: &Path, set: &LabelledSet, pred: &Tensor, rows: &[usize]) -> Result<()> {
-    let Some(first) = rows.first().map(|&i| &set.samples[i]) else { return Ok(()) };
+pub fn write_strip(path: &Path, rows: &[StripRow]) -> Result<()> {
+    let Some(first) = rows.first().map(|r| &r.sample) else { return Ok(()) };
     let (w, h) = (first.meta.width as usize, first.meta.height as usize);
     let gap = 4;
     let (iw, ih) = (3 * w + 2 * gap, rows.len() * h + (rows.len() - 1) * gap);
     let mut img = image::RgbImage::from_pixel(iw as u32, ih as u32, image::Rgb([255, 255, 255]));
-    for (r, &i) in rows.iter().enumerate() {
-        let sm = &set.samples[i];
+    for (r, row) in rows.iter().enumerate() {
+        let sm = &row.sample;
         if (sm.meta.width as usize, sm.meta.height as usize) != (w, h) {
             continue;
         }
-        let map = unet::resize(&pred.get(i as i64).view([1, 1, pred.size()[1], pred.size()[2]]), h as i64, w as i64);
+        let (ms, mt) = (row.map.size()[0], row.map.size()[1]);
+        let map = unet::resize(&row.map.view([1, 1, ms, mt]), h as i64, w as i64);
         let map = Vec::<f32>::try_from(map.flatten(0, -1).to_kind(Kind::Float))?;
         let y0 = r * (h + gap);
         for y in 0..h {
@@ -263,7 +277,7 @@ pub fn write_strip(path: &Path, set: &LabelledSet, pred: &Tensor, rows: &[usize]
                 let k = y * w + x;
                 let px = [sm.rgb[3 * k], sm.rgb[3 * k + 1], sm.rgb[3 * k + 2]];
                 img.put_pixel(x as u32, (y0 + y) as u32, image::Rgb(px));
-                img.put_pixel((w + gap + x) as u32, (y0 + y) as u32, image::Rgb(gray(set.labels[i][k])));
+                img.put_pixel((w + gap + x) as u32, (y0 + y) as u32, image::Rgb(gray(row.label[k])));
                 img.put_pixel((2 * (w + gap) + x) as u32, (y0 + y) as u32, image::Rgb(gray(map[k])));
             }
         }
@@ -273,15 +287,64 @@ pub fn write_strip(path: &Path, set: &LabelledSet, pred: &Tensor, rows: &[usize]
     Ok(())
 }
 
-/// Strip rows: peaked annotations first (they show the most), then the rest.
-pub fn strip_rows(set: &LabelledSet, n: usize) -> Vec<usize> {
-    let peaked = |i: &usize| !top_region(&set.labels[*i]).iter().all(|&t| t);
-    let mut rows: Vec<usize> = (0..set.len()).filter(peaked).take(n.div_ceil(2) + n / 3).collect();
-    rows.extend((0..set.len()).filter(|i| !peaked(i)).take(n.saturating_sub(rows.len())));
-    let rest: Vec<usize> = (0..set.len()).filter(|i| !rows.contains(i)).take(n.saturating_sub(rows.len())).collect();
-    rows.extend(rest);
-    rows.truncate(n);
-    rows
+/// What eval keeps of one task's frames as it reads them a part at a time: the judgements, the
+/// MSE's sum, and the candidate strip rows. Holding every frame at render resolution for the
+/// strips took ≈ 0.33 MB a frame (7–10 GB for 20,000 training frames).
+pub struct Tally {
+    n: usize,
+    judged: Vec<Judged>,
+    squared_error: f64,
+    cells: usize,
+    /// The first `n` frames with a peaked annotation and the first `n` with a flat one.
+    peaked: Vec<StripRow>,
+    flat: Vec<StripRow>,
+    /// The first `n` non-flat frames whose U-Net peak misses.
+    missed: Vec<StripRow>,
+}
+
+impl Tally {
+    /// `n`: rows per strip.
+    pub fn new(n: usize) -> Self {
+        Self { n, judged: Vec::new(), squared_error: 0.0, cells: 0, peaked: Vec::new(), flat: Vec::new(), missed: Vec::new() }
+    }
+
+    /// One part (loaded with its samples) and its predicted maps [N, S, S].
+    pub fn add(&mut self, set: &LabelledSet, pred: &Tensor) {
+        self.squared_error += pred.mse_loss(&set.targets, tch::Reduction::Sum).double_value(&[]);
+        self.cells += pred.numel();
+        let judged = judge(set, pred);
+        for i in missed_rows(&judged, self.n - self.missed.len()) {
+            self.missed.push(StripRow::of(set, pred, i));
+        }
+        for i in 0..set.len() {
+            let rows = if top_region(&set.labels[i]).iter().all(|&t| t) { &mut self.flat } else { &mut self.peaked };
+            if rows.len() < self.n {
+                rows.push(StripRow::of(set, pred, i));
+            }
+        }
+        self.judged.extend(judged);
+    }
+
+    pub fn metrics(&self, task: &str) -> Metrics {
+        metrics(task, self.squared_error / self.cells.max(1) as f64, &self.judged)
+    }
+
+    pub fn frames(&self) -> usize {
+        self.judged.len()
+    }
+
+    /// The strip's rows: peaked annotations first (they show the most), up to ⌈n/2⌉ + ⌊n/3⌋,
+    /// then flat ones, then more peaked ones if the flat run out; the misses' rows.
+    pub fn into_rows(self) -> (Vec<StripRow>, Vec<StripRow>) {
+        let first = self.n.div_ceil(2) + self.n / 3;
+        let mut peaked = self.peaked.into_iter();
+        let mut rows: Vec<StripRow> = peaked.by_ref().take(first).collect();
+        let room = self.n.saturating_sub(rows.len());
+        rows.extend(self.flat.into_iter().take(room));
+        let room = self.n.saturating_sub(rows.len());
+        rows.extend(peaked.take(room));
+        (rows, self.missed)
+    }
 }
 
 /// The `eval` command: metrics.json, strip-<task>.png and misses-<task>.png (the non-flat frames
@@ -300,24 +363,34 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
     };
     let mut all = Vec::new();
     let mut views = Vec::new();
-    let bar = crate::progress::bar(tasks.len() as u64, "eval");
-    for &task in &tasks {
-        let set = LabelledSet::load(&layout, &[task], split, &model.net.cfg, true)?;
-        let pred = predict_all(&model, &set, 64);
-        let judged = judge(&set, &pred);
-        let m = metrics(task.name(), &set, &pred, &judged);
-        write_strip(&layout.eval_dir().join(format!("strip-{prefix}{task}.png")), &set, &pred, &strip_rows(&set, cfg.annotator.strip_frames))?;
-        let missed = missed_rows(&judged, cfg.annotator.strip_frames);
-        write_strip(&layout.eval_dir().join(format!("misses-{prefix}{task}.png")), &set, &pred, &missed)?;
+    let parts: Vec<Vec<usize>> = tasks.iter().map(|&t| layout.labelled_parts(t, split)).collect();
+    let bar = crate::progress::bar(parts.iter().map(Vec::len).sum::<usize>() as u64, "eval");
+    for (&task, parts) in tasks.iter().zip(&parts) {
+        let mut tally = Tally::new(cfg.annotator.strip_frames);
+        let mut view = Views::default();
+        for &p in parts {
+            let set = LabelledSet::load_part(&layout, task, split, p, &model.net.cfg, true)?;
+            tally.add(&set, &predict_all(&model, &set, 64));
+            if tasks.len() > 1 {
+                view.push(set);
+            }
+            bar.inc(1);
+        }
+        if tally.frames() == 0 {
+            return Err(train::no_frames(&layout, task, split));
+        }
+        let m = tally.metrics(task.name());
+        let (rows, missed) = tally.into_rows();
+        write_strip(&layout.eval_dir().join(format!("strip-{prefix}{task}.png")), &rows)?;
+        write_strip(&layout.eval_dir().join(format!("misses-{prefix}{task}.png")), &missed)?;
         tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, top_holds_target = m.top_holds_target, oracle = m.oracle_agreement, "evaluated");
         for b in &m.by_size {
             tracing::info!(%task, split = split.name(), fill_below = b.below, frames = b.frames, agreement = b.agreement, oracle = b.oracle, "non-flat agreement by target size");
         }
         all.push(m);
         if tasks.len() > 1 {
-            views.push(crate::conditioning::Views::from(set));
+            views.push(view);
         }
-        bar.inc(1);
     }
     bar.finish();
     std::fs::create_dir_all(layout.eval_dir())?;
@@ -377,7 +450,7 @@ mod tests {
             let _ = pred.get(i).narrow(0, 8, 1).narrow(1, 8, 1).fill_(0.9);
         }
         let judged = judge(&set, &pred);
-        let m = metrics("log", &set, &pred, &judged);
+        let m = metrics("log", 0.0, &judged);
         assert_eq!((m.frames, m.peaked_frames, m.plain_view_frames), (5, 4, 1));
         assert!((m.peak_agreement - 0.4).abs() < 1e-9, "A and the flat C agree: {}", m.peak_agreement);
         assert!((m.peak_agreement_peaked - 0.25).abs() < 1e-9);
@@ -395,5 +468,40 @@ mod tests {
         assert!((m.oracle_agreement - 0.75).abs() < 1e-9, "{m:?}");
         assert_eq!(missed_rows(&judged, 8), vec![1, 3, 4]);
         assert_eq!(missed_rows(&judged, 1), vec![1]);
+    }
+
+    fn row_indices(rows: &[StripRow]) -> Vec<u32> {
+        rows.iter().map(|r| r.sample.meta.index).collect()
+    }
+
+    #[test]
+    fn a_tally_over_parts_equals_one_over_the_whole_set_and_picks_peaked_rows_first() {
+        let cfg = UNetConfig::unit_test();
+        // Frames 1 and 4 have a flat annotation (no target); the others a target square.
+        let items = || -> Vec<(Sample, TaskKind, Vec<f32>)> { (0..7).map(|i| if i == 1 || i == 4 { let mut f = frame(i, 0, 0, 0); f.2 = vec![0.02; 32 * 32]; f } else { frame(i, 3 * i as usize, 5, 4) }).collect() };
+        tch::manual_seed(5);
+        let pred = Tensor::rand([7, 32, 32], (Kind::Float, tch::Device::Cpu));
+        let mut whole = Tally::new(4);
+        whole.add(&LabelledSet::from_parts(items(), &cfg, true), &pred);
+        let mut parts = Tally::new(4);
+        let (a, b): (Vec<_>, Vec<_>) = items().into_iter().partition(|(s, _, _)| s.meta.index < 3);
+        parts.add(&LabelledSet::from_parts(a, &cfg, true), &pred.narrow(0, 0, 3));
+        parts.add(&LabelledSet::from_parts(b, &cfg, true), &pred.narrow(0, 3, 4));
+        let (mw, mp) = (whole.metrics("log"), parts.metrics("log"));
+        assert_eq!((mw.frames, mw.peaked_frames), (7, 5));
+        assert!((mw.mse - mp.mse).abs() < 1e-6 * mw.mse && mw.mse > 0.0, "{} {}", mw.mse, mp.mse);
+        assert_eq!(serde_json::to_string(&Metrics { mse: 0.0, ..mw }).unwrap(), serde_json::to_string(&Metrics { mse: 0.0, ..mp }).unwrap());
+        let ((rw, xw), (rp, xp)) = (whole.into_rows(), parts.into_rows());
+        // ⌈4/2⌉ + ⌊4/3⌋ = 3 peaked rows, then a flat one.
+        assert_eq!(row_indices(&rw), vec![0, 2, 3, 1]);
+        assert_eq!(row_indices(&rp), row_indices(&rw));
+        assert_eq!(row_indices(&xp), row_indices(&xw));
+        assert!(!xw.is_empty() && xw.len() <= 4);
+        assert!(rw.iter().zip(&rp).all(|(x, y)| x.map.equal(&y.map) && x.label == y.label));
+        // With no flat frames, the rest of the rows are peaked ones.
+        let mut peaked = Tally::new(4);
+        let set = LabelledSet::from_parts((0..5).map(|i| frame(i, 3 * i as usize, 5, 4)).collect(), &cfg, true);
+        peaked.add(&set, &pred.narrow(0, 0, 5));
+        assert_eq!(row_indices(&peaked.into_rows().0), vec![0, 1, 2, 3]);
     }
 }

@@ -64,15 +64,29 @@ impl LabelledSet {
         for &task in tasks {
             let before = b.tasks.len();
             for p in layout.labelled_parts(task, split) {
-                let pairs = dataset::read_labelled_part(layout, task, split, p)?;
-                b.push(pairs.into_iter().map(|(s, l)| (s, task, l.map.iter().map(|&v| v as f32 / 255.0).collect())).collect());
+                b.push(read_part(layout, task, split, p)?);
             }
             if b.tasks.len() == before {
-                bail!("no annotated {} frames for task {task} under {}: run `annotator collect` and `annotator annotate`", split.name(), layout.root.display());
+                return Err(no_frames(layout, task, split));
             }
         }
         Ok(b.finish())
     }
+
+    /// One part of a task's annotated frames, for readers that go through a set a part at a time.
+    pub fn load_part(layout: &Layout, task: TaskKind, split: Split, part: usize, cfg: &UNetConfig, keep_samples: bool) -> Result<Self> {
+        Ok(Self::from_parts(read_part(layout, task, split, part)?, cfg, keep_samples))
+    }
+}
+
+fn read_part(layout: &Layout, task: TaskKind, split: Split, part: usize) -> Result<Vec<(Sample, TaskKind, Vec<f32>)>> {
+    let pairs = dataset::read_labelled_part(layout, task, split, part)?;
+    Ok(pairs.into_iter().map(|(s, l)| (s, task, l.map.iter().map(|&v| v as f32 / 255.0).collect())).collect())
+}
+
+/// The error for a task with no annotated frames in a split.
+pub fn no_frames(layout: &Layout, task: TaskKind, split: Split) -> anyhow::Error {
+    anyhow::anyhow!("no annotated {} frames for task {task} under {}: run `annotator collect` and `annotator annotate`", split.name(), layout.root.display())
 }
 
 /// Accumulates a [`LabelledSet`]: each pushed batch of frames is resized into tensors at once

@@ -137,11 +137,17 @@ impl PixelPath {
 
     /// `images` [B, 3 or the stem's channels, S, S], `x` the decoder's output [B, S, S, C] → [B, S, S, C].
     fn forward(&self, images: &Tensor, x: &Tensor) -> Tensor {
-        let input = match &self.pos {
-            Some(pos) => Tensor::cat(&[images, &pos.expand([images.size()[0], -1, -1, -1], false)], 1),
-            None => images.shallow_clone(),
+        let h = match &self.pos {
+            // conv1 over the images with the map beside them, split by input channel: the map's
+            // share is the same for every frame, so it is computed once and broadcast.
+            Some(pos) => {
+                let (w, n) = (&self.conv1.ws, images.size()[1]);
+                let conv = |x: &Tensor, w: &Tensor, b: Option<&Tensor>| x.conv2d(w, b, [1, 1], [1, 1], [1, 1], 1);
+                conv(images, &w.narrow(1, 0, n), self.conv1.bs.as_ref()) + conv(pos, &w.narrow(1, n, w.size()[1] - n), None)
+            }
+            None => self.conv1.forward(images),
         };
-        let f = self.conv2.forward(&self.conv1.forward(&input).gelu("none")).gelu("none").permute([0, 2, 3, 1]);
+        let f = self.conv2.forward(&h.gelu("none")).gelu("none").permute([0, 2, 3, 1]);
         self.join.forward(&Tensor::cat(&[x, &f], 3)).gelu("none")
     }
 }
@@ -232,7 +238,9 @@ impl UNet {
 }
 
 /// H×W×3 u8 frames → [B, 3, S, S] u8, resized (antialiased bilinear, aspect distorted like the
-/// reference's cv2 resize to 224×224).
+/// reference's cv2 resize to 224×224). libtorch resizes u8 channels-last images in fixed point,
+/// 6–15× faster than through floats and within one level of them; through floats this resize
+/// took a tenth of the cpu preset's time per map.
 pub fn resize_frames(frames: &[(&[u8], usize, usize)], size: i64) -> Tensor {
     // Frames of one size (the render size, the usual case) go through one resize call.
     if let Some(&(_, w, h)) = frames.first() {
@@ -241,21 +249,22 @@ pub fn resize_frames(frames: &[(&[u8], usize, usize)], size: i64) -> Tensor {
             for f in frames {
                 bytes.extend_from_slice(&f.0[..w * h * 3]);
             }
-            let x = Tensor::from_slice(&bytes).view([frames.len() as i64, h as i64, w as i64, 3]).permute([0, 3, 1, 2]).to_kind(Kind::Float);
-            return resize(&x, size, size).round().clamp(0.0, 255.0).to_kind(Kind::Uint8);
+            return resize_u8(&Tensor::from_slice(&bytes).view([frames.len() as i64, h as i64, w as i64, 3]), size);
         }
     }
     let parts: Vec<Tensor> = frames
         .iter()
-        .map(|&(rgb, w, h)| {
-            let x = Tensor::from_slice(rgb).view([1, h as i64, w as i64, 3]).permute([0, 3, 1, 2]).to_kind(Kind::Float);
-            resize(&x, size, size).round().clamp(0.0, 255.0).to_kind(Kind::Uint8)
-        })
+        .map(|&(rgb, w, h)| resize_u8(&Tensor::from_slice(rgb).view([1, h as i64, w as i64, 3]), size))
         .collect();
     Tensor::cat(&parts, 0)
 }
 
-/// [B, C, h, w] float → [B, C, H, W], antialiased bilinear (the same for frames, labels and maps).
+/// [B, h, w, 3] u8 → [B, 3, S, S] u8, contiguous.
+fn resize_u8(frames: &Tensor, size: i64) -> Tensor {
+    resize(&frames.permute([0, 3, 1, 2]), size, size).contiguous()
+}
+
+/// [B, C, h, w] float or u8 → [B, C, H, W], antialiased bilinear (the same for frames, labels and maps).
 pub fn resize(x: &Tensor, h: i64, w: i64) -> Tensor {
     let s = x.size();
     if s[2] == h && s[3] == w {

@@ -78,3 +78,19 @@ fn the_paper_preset_builds_at_224() {
     let y = m.predict(&Tensor::zeros([1, 3, 224, 224], (Kind::Uint8, Device::Cpu)), &ids("Mine iron ore.", 1));
     assert_eq!(y.size(), [1, 224, 224]);
 }
+
+#[test]
+fn the_position_maps_share_of_conv1_computed_once_equals_conv1_over_the_map_beside_each_frame() {
+    tch::manual_seed(3);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let p = PixelPath::new(vs.root(), 5, 6, 4, 3, 16);
+    let (images, x) = (Tensor::randn([4, 5, 16, 16], (Kind::Float, Device::Cpu)), Tensor::randn([4, 16, 16, 4], (Kind::Float, Device::Cpu)));
+    let got = p.forward(&images, &x);
+    // The layout the checkpoints were trained with: the map concatenated to every frame's channels.
+    let input = Tensor::cat(&[&images, &p.pos.as_ref().unwrap().expand([4, -1, -1, -1], false)], 1);
+    let f = p.conv2.forward(&p.conv1.forward(&input).gelu("none")).gelu("none").permute([0, 2, 3, 1]);
+    let want = p.join.forward(&Tensor::cat(&[&x, &f], 3)).gelu("none");
+    assert_eq!(got.size(), [4, 16, 16, 4]);
+    let err = (&got - &want).abs().max().double_value(&[]);
+    assert!(err < 1e-5, "max difference {err}");
+}
