@@ -60,17 +60,19 @@ impl From<LabelledSet> for Views {
 pub fn measure(model: &Model, views: &[Views], tasks: &[TaskKind]) -> Vec<PairConditioning> {
     let max_tokens = model.net.cfg.max_tokens as usize;
     let ids = |t: TaskKind, n: usize| Tensor::from_slice(&tokenize(t.instruction(), max_tokens)).view([1, -1]).repeat([n as i64, 1]);
+    // Each view's parts joined once, not once per pair.
+    let images: Vec<Tensor> = views.iter().map(|v| Tensor::cat(&v.images, 0)).collect();
     let mut out = Vec::new();
     for (i, &a) in tasks.iter().enumerate() {
         for &b in &tasks[i + 1..] {
             let (ca, cb) = (a.target_class(), b.target_class());
             let (mut frames, mut on_a, mut on_b, mut both) = (0, 0, 0, 0);
-            for v in views {
+            for (v, all) in views.iter().zip(&images) {
                 let rows: Vec<i64> = (0..v.semantic.len()).filter(|&k| fill(&v.semantic[k].0, ca) >= IN_PLAIN_VIEW && fill(&v.semantic[k].0, cb) >= IN_PLAIN_VIEW).map(|k| k as i64).collect();
                 if rows.is_empty() {
                     continue;
                 }
-                let images = Tensor::cat(&v.images, 0).index_select(0, &Tensor::from_slice(&rows));
+                let images = all.index_select(0, &Tensor::from_slice(&rows));
                 let (ma, mb) = (model.predict(&images, &ids(a, rows.len())), model.predict(&images, &ids(b, rows.len())));
                 for (r, &k) in rows.iter().enumerate() {
                     let (semantic, w, h) = &v.semantic[k as usize];
