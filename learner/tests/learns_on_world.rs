@@ -131,8 +131,10 @@ fn cpu_world_model_learns_recorded_episodes_of_the_built_in_world() {
     // to the mean baseline's 31.9): too few to train Δ′ on (docs/world-model.md, Tests).
     let mut cfg = Config::load(Some("cpu"), None, &["replay.batch=4".into(), "replay.seq_len=16".into(), "model.lr=3e-4".into()]).unwrap();
     cfg.annotator = cfg.annotator.paper_geometry();
+    let started = std::time::Instant::now();
     let (train, train_deltas) = replay_of(&cfg, 0..16);
     let (held, _) = replay_of(&cfg, 100..106);
+    eprintln!("recorded 22 episodes in {:.1} s", started.elapsed().as_secs_f64());
     let mut agent = Agent::new(&cfg, Device::Cpu).unwrap();
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
     let mut batch = Batch::default();
@@ -143,6 +145,7 @@ fn cpu_world_model_learns_recorded_episodes_of_the_built_in_world() {
         assert!(m.model_loss.is_finite(), "{m:?}");
         hist.push(m);
     }
+    eprintln!("{UPDATES} updates at {:.1} s", started.elapsed().as_secs_f64());
     if let Ok(png) = std::env::var("LSI_CURVE_PNG") {
         draw(&hist, std::path::Path::new(&png));
     }
