@@ -1,5 +1,5 @@
 //! `cargo bench -p annotator` (harness = false): annotation time per frame with the semantic
-//! scorer, U-Net maps/s batched vs batch 1 (cpu preset), service round-trip latency p50/p99.
+//! scorer (and with the torchscript one on the tests' fixture), U-Net maps/s batched vs batch 1 (cpu preset), service round-trip latency p50/p99.
 //! U-Net figures for each libtorch thread count in ANN_THREADS (default "1,2"), then with one
 //! thread × ANN_WORKERS replicas (default 2). The service runs with the config's threads and
 //! workers. Round trips with 1 and 4 client threads (each an actor: one request in flight).
@@ -13,7 +13,7 @@ use annotator::explore::Geometry;
 use annotator::serve::{serve, MapEngine, MapRequest};
 use annotator::train::{self, Checkpoint};
 use annotator::unet::{Model, UNetConfig};
-use common::config::Config;
+use common::config::{AnnotatorConfig, Config};
 use common::service::{AffordanceRequest, Services, MAX_FRAME_BYTES};
 use common::shutdown::Shutdown;
 use std::time::{Duration, Instant};
@@ -43,17 +43,26 @@ fn main() {
 
     // 1. Annotation, semantic scorer, at render resolution.
     let samples = collect_part(&cfg, TaskKind::Log, Split::Train, 0, 40, || {}).unwrap();
-    // The defaults (15 % and 7.5 % levels), then the paper's single 9×9 level, in one run.
-    let paper = cfg.annotator.paper_geometry();
-    for (name, acfg) in [("default levels", &cfg.annotator), ("paper 9×9", &paper)] {
-        let windows = Geometry::new(cfg.world.render_width, cfg.world.render_height, acfg).windows.len();
-        let mut ann = Annotator::new(acfg).unwrap();
-        let t = Instant::now();
-        for s in samples.iter().cycle().take(200) {
-            std::hint::black_box(ann.annotate_sample(TaskKind::Log, s).unwrap());
+    // The defaults (15 % and 7.5 % levels), the paper's single 9×9 level, and the two levels
+    // coarse to fine, in one run; with the semantic scorer, then with the torchscript one on the
+    // tests' fixture (a model of a few KB: what is timed is cropping and resizing the clips,
+    // which a real video-text model adds its forward passes to).
+    let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/green_scorer.pt");
+    let torchscript = AnnotatorConfig { scorer: "torchscript".into(), torchscript_path: fixture.into(), ..cfg.annotator.clone() };
+    for (scorer, base, frames) in [("semantic", &cfg.annotator, 200), ("torchscript fixture", &torchscript, 3)] {
+        let paper = base.paper_geometry();
+        let refined = AnnotatorConfig { fine_top_k: 4, ..base.clone() };
+        for (name, acfg) in [("default levels", base), ("paper 9×9", &paper), ("default levels, fine_top_k 4", &refined)] {
+            let windows = Geometry::new(cfg.world.render_width, cfg.world.render_height, acfg).windows.len();
+            let mut ann = Annotator::new(acfg).unwrap();
+            let t = Instant::now();
+            for s in samples.iter().cycle().take(frames) {
+                std::hint::black_box(ann.annotate_sample(TaskKind::Log, s).unwrap());
+            }
+            let ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
+            let clips = ann.clips_scored() as f64 / frames as f64;
+            println!("annotate ({scorer} scorer, {name}: {windows} windows × {} zoom frames, {clips:.1} clips scored a frame): {ms:.2} ms/frame", acfg.zoom_frames);
         }
-        let ms = t.elapsed().as_secs_f64() * 1e3 / 200.0;
-        println!("annotate (semantic scorer, {name}: {windows} windows × {} zoom frames): {ms:.2} ms/frame", acfg.zoom_frames);
     }
 
     // 2. U-Net maps/s from 256×160 frames (resize in, forward, resize out).

@@ -15,6 +15,8 @@ pub struct Annotator {
     params: FuseParams,
     cfg: AnnotatorConfig,
     geometry: Option<Geometry>,
+    /// Zoom clips scored so far (what a video-text scorer's cost goes by).
+    clips: usize,
 }
 
 impl Annotator {
@@ -23,7 +25,11 @@ impl Annotator {
     }
 
     pub fn with_scorer(cfg: &AnnotatorConfig, scorer: Box<dyn RelevanceScorer>) -> Self {
-        Self { scorer, params: FuseParams::new(cfg), cfg: cfg.clone(), geometry: None }
+        Self { scorer, params: FuseParams::new(cfg), cfg: cfg.clone(), geometry: None, clips: 0 }
+    }
+
+    pub fn clips_scored(&self) -> usize {
+        self.clips
     }
 
     /// The map in [0, 1], H×W.
@@ -32,7 +38,13 @@ impl Annotator {
             self.geometry = Some(Geometry::new(input.width, input.height, &self.cfg));
         }
         let g = self.geometry.as_ref().expect("just set");
-        let scores = self.scorer.score(input, g)?;
+        let scores = match self.cfg.fine_top_k {
+            k if k > 0 && g.first_level < g.windows.len() => coarse_to_fine(self.scorer.as_mut(), input, g, k, &mut self.clips)?,
+            _ => {
+                self.clips += g.windows.len();
+                self.scorer.score(input, g)?
+            }
+        };
         Ok(fuse::fuse(&scores, g, &self.params))
     }
 
@@ -40,6 +52,31 @@ impl Annotator {
         let input = ScoreInput { width: s.meta.width as usize, height: s.meta.height as usize, rgb: &s.rgb, semantic: &s.semantic, task };
         self.annotate(&input)
     }
+}
+
+/// Scores of every window of `g`: the first level's all scored, the fine level's scored where
+/// they overlap one of the `k` best first-level windows and elsewhere taken from the first-level
+/// window nearest them (annotator.fine_top_k).
+fn coarse_to_fine(scorer: &mut dyn RelevanceScorer, input: &ScoreInput, g: &Geometry, k: usize, clips: &mut usize) -> Result<Vec<f32>> {
+    let first: Vec<usize> = (0..g.first_level).collect();
+    let coarse = scorer.score(input, &g.subset(&first))?;
+    let mut best = first;
+    // Ties (a frame without a target scores every window the same) keep the grid's order.
+    best.sort_by(|&a, &b| coarse[b].total_cmp(&coarse[a]));
+    let best = &best[..k.min(best.len())];
+    let (refine, rest): (Vec<usize>, Vec<usize>) = (g.first_level..g.windows.len()).partition(|&f| best.iter().any(|&c| g.windows[c].overlaps(&g.windows[f])));
+    let fine = scorer.score(input, &g.subset(&refine))?;
+    *clips += coarse.len() + fine.len();
+    let mut scores = coarse.clone();
+    scores.resize(g.windows.len(), 0.0);
+    for (&f, &s) in refine.iter().zip(&fine) {
+        scores[f] = s;
+    }
+    for f in rest {
+        let near = (0..g.first_level).min_by_key(|&c| g.windows[c].centre_dist2(&g.windows[f])).expect("a first level");
+        scores[f] = coarse[near];
+    }
+    Ok(scores)
 }
 
 /// Labels every collected part that has none yet.

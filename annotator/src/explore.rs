@@ -20,6 +20,18 @@ impl PxBox {
     pub fn area(&self) -> usize {
         (self.x1 - self.x0) * (self.y1 - self.y0)
     }
+    pub fn overlaps(&self, o: &PxBox) -> bool {
+        self.x0 < o.x1 && o.x0 < self.x1 && self.y0 < o.y1 && o.y0 < self.y1
+    }
+    /// Twice the centre, in whole pixels.
+    fn centre2(&self) -> (i64, i64) {
+        ((self.x0 + self.x1) as i64, (self.y0 + self.y1) as i64)
+    }
+    /// Squared distance between two boxes' centres, ×4.
+    pub fn centre_dist2(&self, o: &PxBox) -> i64 {
+        let ((ax, ay), (bx, by)) = (self.centre2(), o.centre2());
+        (ax - bx).pow(2) + (ay - by).pow(2)
+    }
     pub fn contains(&self, x: usize, y: usize) -> bool {
         (self.x0..self.x1).contains(&x) && (self.y0..self.y1).contains(&y)
     }
@@ -36,6 +48,8 @@ pub struct Geometry {
     pub windows: Vec<PxBox>,
     /// `zooms[w][i]`: crop box of zoom frame i of window w.
     pub zooms: Vec<Vec<PxBox>>,
+    /// Windows of the first level (the rest, if any, are the fine level's).
+    pub first_level: usize,
 }
 
 impl Geometry {
@@ -44,6 +58,7 @@ impl Geometry {
     pub fn new(width: usize, height: usize, cfg: &AnnotatorConfig) -> Geometry {
         let mut g = Geometry::empty(width, height, cfg.zoom_frames);
         g.add_level(cfg.window_frac, cfg.grid, cfg.even_positions);
+        g.first_level = g.windows.len();
         if cfg.fine_window_frac > 0.0 {
             g.add_level(cfg.fine_window_frac, cfg.fine_grid, cfg.even_positions);
         }
@@ -54,12 +69,23 @@ impl Geometry {
     pub fn with(width: usize, height: usize, window_frac: f64, grid: usize, zoom_frames: usize) -> Geometry {
         let mut g = Geometry::empty(width, height, zoom_frames);
         g.add_level(window_frac, grid, false);
+        g.first_level = g.windows.len();
         g
     }
 
     fn empty(width: usize, height: usize, zoom_frames: usize) -> Geometry {
         assert!(width > 0 && height > 0 && zoom_frames > 1);
-        Geometry { width, height, zoom_frames, windows: Vec::new(), zooms: Vec::new() }
+        Geometry { width, height, zoom_frames, windows: Vec::new(), zooms: Vec::new(), first_level: 0 }
+    }
+
+    /// The windows `idx` (and their zoom boxes) alone, in that order, for scoring a subset.
+    pub fn subset(&self, idx: &[usize]) -> Geometry {
+        Geometry {
+            windows: idx.iter().map(|&i| self.windows[i]).collect(),
+            zooms: idx.iter().map(|&i| self.zooms[i].clone()).collect(),
+            first_level: idx.iter().filter(|&&i| i < self.first_level).count(),
+            ..*self
+        }
     }
 
     /// grid×grid windows of `window_frac` of the frame, covering it. `even`: the positions spread

@@ -39,6 +39,14 @@ pub struct AnnotatorConfig {
     /// with a MineCLIP-cost `torchscript` scorer (81 clips a frame instead of 370).
     pub fine_window_frac: f64,
     pub fine_grid: usize,
+    /// Coarse to fine: 0 (default) scores every window of both levels. k > 0 scores the fine
+    /// windows only where they overlap one of the k best-scoring windows of the first level, and
+    /// gives every other fine window the score of the first-level window whose centre is nearest
+    /// its own: for a MineCLIP-cost `torchscript` scorer; k = 4 scores ≈ 110 clips a frame
+    /// instead of 370 with the same accuracy on the built-in world (docs/annotator.md). Left out of the config file while 0, so that it does not change the annotator's
+    /// fingerprint (and the U-Nets cached by it).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub fine_top_k: usize,
     /// Window positions spread evenly, every window the same size (default). false = the
     /// reference's integer stride with the last row and column stretched to the border.
     pub even_positions: bool,
@@ -162,6 +170,7 @@ impl Default for AnnotatorConfig {
             grid: 9,
             fine_window_frac: 0.075,
             fine_grid: 17,
+            fine_top_k: 0,
             even_positions: true,
             zoom_frames: 16,
             write_from_frame: 15,
@@ -208,7 +217,7 @@ impl AnnotatorConfig {
     /// The same settings with the paper's and reference's exploration geometry: one level of
     /// `window_frac` boxes at the reference's integer stride (no fine level, no even spread).
     pub fn paper_geometry(&self) -> Self {
-        Self { fine_window_frac: 0.0, even_positions: false, ..self.clone() }
+        Self { fine_window_frac: 0.0, even_positions: false, fine_top_k: 0, ..self.clone() }
     }
 
     /// The `semantic` scorer's MineCLIP-like logit of a target fill in [0, 1]: base + scale·fill^power.
@@ -236,6 +245,12 @@ impl AnnotatorConfig {
         }
         if !(1..=64).contains(&self.fine_grid) {
             return bad("fine_grid", self.fine_grid.to_string(), "between 1 and 64");
+        }
+        if self.fine_top_k > 0 && self.fine_window_frac == 0.0 {
+            return bad("fine_top_k", self.fine_top_k.to_string(), "0 unless annotator.fine_window_frac sets a fine level to refine");
+        }
+        if self.fine_top_k > self.grid * self.grid {
+            return bad("fine_top_k", self.fine_top_k.to_string(), &format!("at most the first level's {} windows (annotator.grid²)", self.grid * self.grid));
         }
         if !(2..=64).contains(&self.zoom_frames) {
             return bad("zoom_frames", self.zoom_frames.to_string(), "between 2 and 64");
@@ -323,4 +338,8 @@ impl AnnotatorConfig {
         }
         Ok(())
     }
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }

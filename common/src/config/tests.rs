@@ -62,6 +62,10 @@ fn impossible_values_are_refused() {
     let e = Config::load(None, None, &["annotator.unet_pos=8".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_pos") && e.contains("unet_pixel"), "{e}");
     Config::load(None, None, &["annotator.unet_pos=8".into(), "annotator.unet_pixel=8".into()]).unwrap();
+    let e = Config::load(None, None, &["annotator.fine_top_k=4".into(), "annotator.fine_window_frac=0".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.fine_top_k = 4") && e.contains("fine_window_frac"), "{e}");
+    let e = Config::load(None, None, &["annotator.fine_top_k=82".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.fine_top_k = 82") && e.contains("81"), "{e}");
     let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
     assert!(e.contains("section.key=value"), "{e}");
     let e = Config::load(None, None, &["replay.reward_share=1.5".into()]).unwrap_err().to_string();
@@ -86,10 +90,12 @@ fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
     };
     let base = fp(&[]);
     assert_eq!(base, fp(&[]), "the same settings give the same hash");
-    for changed in ["annotator.epochs=5", "annotator.grid=7", "world.task=\"wool\"", "world.size_x=128", "annotator.unet_embed=16", "annotator.train_zoom=0.1", "annotator.unet_pixel=8", "annotator.unet_smooth=1.5", "annotator.unet_stem=16", "annotator.train_peak_from=0.8"] {
+    for changed in ["annotator.epochs=5", "annotator.grid=7", "world.task=\"wool\"", "world.size_x=128", "annotator.unet_embed=16", "annotator.train_zoom=0.1", "annotator.unet_pixel=8", "annotator.unet_smooth=1.5", "annotator.unet_stem=16", "annotator.train_peak_from=0.8", "annotator.fine_top_k=4"] {
         assert_ne!(base, fp(&[changed]), "{changed} must change the hash");
     }
     assert_ne!(fp(&["annotator.unet_pixel=8"]), fp(&["annotator.unet_pixel=8", "annotator.unet_pos=4"]), "unet_pos must change the hash");
+    // Left out of the TOML at its default, so that adding the key kept every earlier hash.
+    assert!(!Config::load(Some("cpu"), None, &[]).unwrap().to_toml().contains("fine_top_k"));
     for same in ["annotator.serve_workers=1", "annotator.torch_threads=2", "annotator.strip_frames=2", "actor.count=4", "model.deter=128"] {
         assert_eq!(base, fp(&[same]), "{same} must not change the hash");
     }
