@@ -60,12 +60,14 @@ impl Annotator {
 fn coarse_to_fine(scorer: &mut dyn RelevanceScorer, input: &ScoreInput, g: &Geometry, k: usize, clips: &mut usize) -> Result<Vec<f32>> {
     let first: Vec<usize> = (0..g.first_level).collect();
     let coarse = scorer.score(input, &g.subset(&first))?;
+    anyhow::ensure!(coarse.len() == first.len(), "the {} scorer returned {} scores for {} windows", scorer.name(), coarse.len(), first.len());
     let mut best = first;
     // Ties (a frame without a target scores every window the same) keep the grid's order.
     best.sort_by(|&a, &b| coarse[b].total_cmp(&coarse[a]));
     let best = &best[..k.min(best.len())];
     let (refine, rest): (Vec<usize>, Vec<usize>) = (g.first_level..g.windows.len()).partition(|&f| best.iter().any(|&c| g.windows[c].overlaps(&g.windows[f])));
     let fine = scorer.score(input, &g.subset(&refine))?;
+    anyhow::ensure!(fine.len() == refine.len(), "the {} scorer returned {} scores for {} windows", scorer.name(), fine.len(), refine.len());
     *clips += coarse.len() + fine.len();
     let mut scores = coarse.clone();
     scores.resize(g.windows.len(), 0.0);
