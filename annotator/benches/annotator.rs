@@ -1,5 +1,6 @@
 //! `cargo bench -p annotator` (harness = false): annotation time per frame with the semantic
-//! scorer (and with the torchscript one on the tests' fixture), U-Net maps/s batched vs batch 1 (cpu preset), service round-trip latency p50/p99.
+//! scorer (and with the torchscript one on the tests' fixture), U-Net maps/s batched vs batch 1
+//! (cpu preset), service round-trip latency p50/p99.
 //! U-Net figures for each libtorch thread count in ANN_THREADS (default "1,2"), then with one
 //! thread × ANN_WORKERS replicas (default 2). The service runs with the config's threads and
 //! workers. Round trips with 1 and 4 client threads (each an actor: one request in flight).

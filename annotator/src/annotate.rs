@@ -39,7 +39,7 @@ impl Annotator {
         }
         let g = self.geometry.as_ref().expect("just set");
         let scores = match self.cfg.fine_top_k {
-            k if k > 0 && g.first_level < g.windows.len() => coarse_to_fine(self.scorer.as_mut(), input, g, k, &mut self.clips)?,
+            k if k > 0 => coarse_to_fine(self.scorer.as_mut(), input, g, k, &mut self.clips)?,
             _ => {
                 self.clips += g.windows.len();
                 self.scorer.score(input, g)?
@@ -68,15 +68,15 @@ fn coarse_to_fine(scorer: &mut dyn RelevanceScorer, input: &ScoreInput, g: &Geom
     let (refine, rest): (Vec<usize>, Vec<usize>) = (g.first_level..g.windows.len()).partition(|&f| best.iter().any(|&c| g.windows[c].overlaps(&g.windows[f])));
     let fine = scorer.score(input, &g.subset(&refine))?;
     anyhow::ensure!(fine.len() == refine.len(), "the {} scorer returned {} scores for {} windows", scorer.name(), fine.len(), refine.len());
-    *clips += coarse.len() + fine.len();
-    let mut scores = coarse.clone();
+    *clips += g.first_level + fine.len();
+    let mut scores = coarse;
     scores.resize(g.windows.len(), 0.0);
     for (&f, &s) in refine.iter().zip(&fine) {
         scores[f] = s;
     }
     for f in rest {
         let near = (0..g.first_level).min_by_key(|&c| g.windows[c].centre_dist2(&g.windows[f])).expect("a first level");
-        scores[f] = coarse[near];
+        scores[f] = scores[near];
     }
     Ok(scores)
 }
