@@ -68,7 +68,7 @@ fn main() {
 
     // 2. U-Net maps/s from 256×160 frames (resize in, forward, resize out).
     tch::manual_seed(0);
-    let ucfg = UNetConfig::new(&cfg.annotator);
+    let ucfg = UNetConfig::new(&cfg);
     let model = Model::new(&ucfg, tch::Device::Cpu);
     let ck = Checkpoint { unet: ucfg, tasks: vec!["log".into()], epoch: 1, epochs: 1, losses: vec![] };
     let unet_dir = Layout::new(dir.path()).unet_dir();

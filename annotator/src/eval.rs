@@ -6,6 +6,7 @@ use crate::dataset::{Layout, Sample, Split};
 use crate::fuse::peak;
 use crate::train::{self, LabelledSet};
 use crate::unet::smooth::Smooth;
+use crate::unet::explore::{ExploreHead, ExploreHeadConfig};
 use crate::unet::{self, Model};
 use anyhow::{Context, Result};
 use common::config::Config;
@@ -35,6 +36,9 @@ pub struct SizeBin {
     /// The same for the semantic map's own peak ([`Metrics::oracle_agreement`]).
     #[serde(default)]
     pub oracle: f64,
+    /// The same for the exploration head fed the true target ([`Metrics::explore_oracle_agreement`]).
+    #[serde(default)]
+    pub explore_oracle: f64,
 }
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -74,6 +78,11 @@ pub struct Metrics {
     /// target and peaked on its middle, without the annotation's window grid, would score this.
     #[serde(default)]
     pub oracle_agreement: f64,
+    /// The same for the map the exploration head (`annotator.unet_explore`) makes from the
+    /// target's true share of each map cell: what a U-Net with that head that found every target
+    /// pixel would score (0 when eval was not given the head).
+    #[serde(default)]
+    pub explore_oracle_agreement: f64,
 }
 
 /// σ, in map pixels, of the blur of [`Metrics::oracle_agreement`]'s target mask.
@@ -95,6 +104,13 @@ pub(crate) fn class_share(semantic: &[u8], w: usize, h: usize, s: usize, class: 
 /// Whether the peak of the target mask, blurred by `blur`, lies in `top`.
 fn oracle_hit(blur: &Smooth, share: Vec<f32>, s: usize, top: &[bool]) -> bool {
     let m = blur.forward(&Tensor::from_slice(&share).view([1, s as i64, s as i64]));
+    let (x, y) = peak(&Vec::<f32>::try_from(m.flatten(0, -1)).expect("f32 map"), s);
+    top[y * s + x]
+}
+
+/// Whether the peak of the exploration head's map from the target's true share lies in `top`.
+fn explore_oracle_hit(head: &ExploreHead, share: Vec<f32>, s: usize, top: &[bool]) -> bool {
+    let m = head.from_share(&Tensor::from_slice(&share).view([1, -1]));
     let (x, y) = peak(&Vec::<f32>::try_from(m.flatten(0, -1)).expect("f32 map"), s);
     top[y * s + x]
 }
@@ -130,6 +146,8 @@ pub struct Judged {
     top_on_target: Option<bool>,
     /// The semantic map's own peak ([`oracle_hit`]) is in the top region (None without it).
     oracle: Option<bool>,
+    /// [`explore_oracle_hit`] (None without the semantic map or the head).
+    explore_oracle: Option<bool>,
 }
 
 /// Share of a semantic map's pixels of one class.
@@ -144,7 +162,7 @@ pub(crate) fn class_under(semantic: &[u8], w: usize, h: usize, s: usize, (x, y):
 }
 
 /// Every frame of the set against its predicted map.
-pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
+pub fn judge(set: &LabelledSet, pred: &Tensor, head: Option<&ExploreHead>) -> Vec<Judged> {
     let s = pred.size()[1] as usize;
     let blur = Smooth::new(ORACLE_SIGMA, tch::Device::Cpu).expect("σ > 0");
     (0..set.len())
@@ -154,16 +172,18 @@ pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
             let (x, y) = peak(&p, s);
             let top = top_region(&a);
             let target = set.tasks[i].target_class();
-            let (fill, on_target, top_on_target, oracle) = match set.samples.get(i) {
+            let (fill, on_target, top_on_target, oracle, explore_oracle) = match set.samples.get(i) {
                 Some(sm) => {
                     let (w, h) = (sm.meta.width as usize, sm.meta.height as usize);
                     let under = |cell| class_under(&sm.semantic, w, h, s, cell) == target;
-                    let oracle = oracle_hit(&blur, class_share(&sm.semantic, w, h, s, target), s, &top);
-                    (Some(fill(&sm.semantic, target)), Some(under((x, y))), Some((0..s * s).any(|k| top[k] && under((k % s, k / s)))), Some(oracle))
+                    let share = class_share(&sm.semantic, w, h, s, target);
+                    let explore = head.map(|e| explore_oracle_hit(e, share.clone(), s, &top));
+                    let oracle = oracle_hit(&blur, share, s, &top);
+                    (Some(fill(&sm.semantic, target)), Some(under((x, y))), Some((0..s * s).any(|k| top[k] && under((k % s, k / s)))), Some(oracle), explore)
                 }
-                None => (None, None, None, None),
+                None => (None, None, None, None, None),
             };
-            Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill, on_target, top_on_target, oracle }
+            Judged { hit: top[y * s + x], flat: top.iter().all(|&t| t), near: near(&top, s, x, y, s / 16), fill, on_target, top_on_target, oracle, explore_oracle }
         })
         .collect()
 }
@@ -171,7 +191,7 @@ pub fn judge(set: &LabelledSet, pred: &Tensor) -> Vec<Judged> {
 pub fn metrics(task: &str, mse: f64, judged: &[Judged]) -> Metrics {
     let (mut agree, mut peaked, mut agree_peaked, mut with_target, mut on_target) = (0, 0, 0, 0, 0);
     let (mut plain, mut agree_plain) = (0, 0);
-    let (mut misses, mut miss_on, mut miss_near, mut top_target, mut oracle) = (0, 0, 0, 0, 0);
+    let (mut misses, mut miss_on, mut miss_near, mut top_target, mut oracle, mut explore_oracle) = (0, 0, 0, 0, 0, 0);
     for j in judged {
         agree += j.hit as usize;
         if !j.flat {
@@ -179,6 +199,7 @@ pub fn metrics(task: &str, mse: f64, judged: &[Judged]) -> Metrics {
             agree_peaked += j.hit as usize;
             top_target += j.top_on_target.unwrap_or(false) as usize;
             oracle += j.oracle.unwrap_or(false) as usize;
+            explore_oracle += j.explore_oracle.unwrap_or(false) as usize;
             if !j.hit {
                 misses += 1;
                 miss_near += j.near as usize;
@@ -205,7 +226,7 @@ pub fn metrics(task: &str, mse: f64, judged: &[Judged]) -> Metrics {
             let above = if k == 0 { 0.0 } else { SIZE_EDGES[k - 1] };
             let bin: Vec<&Judged> = judged.iter().filter(|j| !j.flat && j.fill.is_some_and(|f| f >= above && (f < below || below >= 1.0))).collect();
             let count = |f: fn(&Judged) -> bool| share(bin.iter().filter(|j| f(j)).count(), bin.len());
-            SizeBin { below, frames: bin.len(), agreement: count(|j| j.hit), oracle: count(|j| j.oracle.unwrap_or(false)) }
+            SizeBin { below, frames: bin.len(), agreement: count(|j| j.hit), oracle: count(|j| j.oracle.unwrap_or(false)), explore_oracle: count(|j| j.explore_oracle.unwrap_or(false)) }
         })
         .collect();
     Metrics {
@@ -223,6 +244,7 @@ pub fn metrics(task: &str, mse: f64, judged: &[Judged]) -> Metrics {
         top_holds_target: share(top_target, peaked),
         by_size,
         oracle_agreement: share(oracle, peaked),
+        explore_oracle_agreement: share(explore_oracle, peaked),
     }
 }
 
@@ -300,19 +322,26 @@ pub struct Tally {
     flat: Vec<StripRow>,
     /// The first `n` non-flat frames whose U-Net peak misses.
     missed: Vec<StripRow>,
+    /// For [`Metrics::explore_oracle_agreement`].
+    head: Option<ExploreHead>,
 }
 
 impl Tally {
     /// `n`: rows per strip.
     pub fn new(n: usize) -> Self {
-        Self { n, judged: Vec::new(), squared_error: 0.0, cells: 0, peaked: Vec::new(), flat: Vec::new(), missed: Vec::new() }
+        Self { n, judged: Vec::new(), squared_error: 0.0, cells: 0, peaked: Vec::new(), flat: Vec::new(), missed: Vec::new(), head: None }
+    }
+
+    /// Also judges the exploration head fed each frame's true target share.
+    pub fn with_explore_oracle(self, head: ExploreHead) -> Self {
+        Self { head: Some(head), ..self }
     }
 
     /// One part (loaded with its samples) and its predicted maps [N, S, S].
     pub fn add(&mut self, set: &LabelledSet, pred: &Tensor) {
         self.squared_error += pred.mse_loss(&set.targets, tch::Reduction::Sum).double_value(&[]);
         self.cells += pred.numel();
-        let judged = judge(set, pred);
+        let judged = judge(set, pred, self.head.as_ref());
         for i in missed_rows(&judged, self.n - self.missed.len()) {
             self.missed.push(StripRow::of(set, pred, i));
         }
@@ -366,7 +395,8 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
     let parts: Vec<Vec<usize>> = tasks.iter().map(|&t| layout.labelled_parts(t, split)).collect();
     let bar = crate::progress::bar(parts.iter().map(Vec::len).sum::<usize>() as u64, "eval");
     for (&task, parts) in tasks.iter().zip(&parts) {
-        let mut tally = Tally::new(cfg.annotator.strip_frames);
+        let head = ExploreHead::new(&ExploreHeadConfig::new(&cfg.annotator, cfg.world.render_width, cfg.world.render_height), model.net.cfg.input, tch::Device::Cpu);
+        let mut tally = Tally::new(cfg.annotator.strip_frames).with_explore_oracle(head);
         let mut view = Views::default();
         for &p in parts {
             let set = LabelledSet::load_part(&layout, task, split, p, &model.net.cfg, true)?;
@@ -383,9 +413,9 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
         let (rows, missed) = tally.into_rows();
         write_strip(&layout.eval_dir().join(format!("strip-{prefix}{task}.png")), &rows)?;
         write_strip(&layout.eval_dir().join(format!("misses-{prefix}{task}.png")), &missed)?;
-        tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, top_holds_target = m.top_holds_target, oracle = m.oracle_agreement, "evaluated");
+        tracing::info!(%task, split = split.name(), frames = m.frames, mse = m.mse, peak_agreement = m.peak_agreement, peak_agreement_peaked = m.peak_agreement_peaked, on_target = m.unet_peak_on_target, plain_view = m.peak_agreement_plain_view, plain_view_frames = m.plain_view_frames, misses_on_target = m.misses_on_target, misses_near = m.misses_near, top_holds_target = m.top_holds_target, oracle = m.oracle_agreement, explore_oracle = m.explore_oracle_agreement, "evaluated");
         for b in &m.by_size {
-            tracing::info!(%task, split = split.name(), fill_below = b.below, frames = b.frames, agreement = b.agreement, oracle = b.oracle, "non-flat agreement by target size");
+            tracing::info!(%task, split = split.name(), fill_below = b.below, frames = b.frames, agreement = b.agreement, oracle = b.oracle, explore_oracle = b.explore_oracle, "non-flat agreement by target size");
         }
         all.push(m);
         if tasks.len() > 1 {
@@ -449,7 +479,7 @@ mod tests {
         for i in 0..5 {
             let _ = pred.get(i).narrow(0, 8, 1).narrow(1, 8, 1).fill_(0.9);
         }
-        let judged = judge(&set, &pred);
+        let judged = judge(&set, &pred, None);
         let m = metrics("log", 0.0, &judged);
         assert_eq!((m.frames, m.peaked_frames, m.plain_view_frames), (5, 4, 1));
         assert!((m.peak_agreement - 0.4).abs() < 1e-9, "A and the flat C agree: {}", m.peak_agreement);
@@ -503,5 +533,30 @@ mod tests {
         let set = LabelledSet::from_parts((0..5).map(|i| frame(i, 3 * i as usize, 5, 4)).collect(), &cfg, true);
         peaked.add(&set, &pred.narrow(0, 0, 5));
         assert_eq!(row_indices(&peaked.into_rows().0), vec![0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn the_explore_oracle_agrees_where_the_labels_are_the_annotators_own() {
+        use crate::annotate::Annotator;
+        use crate::unet::explore::{ExploreHead, ExploreHeadConfig};
+        let cfg = UNetConfig::unit_test();
+        let a = common::config::AnnotatorConfig::default();
+        let mut ann = Annotator::new(&a).unwrap();
+        // Logs of 2–6 px a side on 32×32 frames, annotated by virtual exploration.
+        let items: Vec<_> = (0..6u32)
+            .map(|i| {
+                let (mut s, task, _) = frame(i, 4 * i as usize + 2, 20 - 2 * i as usize, 2 + i as usize % 5);
+                s.rgb = vec![90; 32 * 32 * 3];
+                let map = ann.annotate_sample(task, &s).unwrap();
+                (s, task, map)
+            })
+            .collect();
+        let set = LabelledSet::from_parts(items, &cfg, true);
+        let pred = Tensor::full([6, 32, 32], 0.1, (Kind::Float, tch::Device::Cpu));
+        let head = ExploreHead::new(&ExploreHeadConfig::new(&a, 32, 32), 32, tch::Device::Cpu);
+        let with = metrics("log", 0.0, &judge(&set, &pred, Some(&head)));
+        assert_eq!(with.peaked_frames, 6);
+        assert!((with.explore_oracle_agreement - 1.0).abs() < 1e-9, "{with:?}");
+        assert_eq!(metrics("log", 0.0, &judge(&set, &pred, None)).explore_oracle_agreement, 0.0);
     }
 }

@@ -31,6 +31,12 @@ impl FuseParams {
 
 /// The affordance map in [0, 1], H×W row-major, from one score per window.
 pub fn fuse(scores: &[f32], g: &Geometry, p: &FuseParams) -> Vec<f32> {
+    blurred_average(scores, g, p).into_iter().map(|x| sigmoid(p.gain * (x as f64 - p.center)) as f32).collect()
+}
+
+/// The map before its sigmoid: every pixel's average of the scores written over it, blurred. It
+/// is linear in the scores (the U-Net's exploration head is built from it).
+pub fn blurred_average(scores: &[f32], g: &Geometry, p: &FuseParams) -> Vec<f32> {
     assert_eq!(scores.len(), g.windows.len(), "one score per window");
     let (w, h) = (g.width, g.height);
     // 2-D difference arrays: each box is four updates, one prefix-sum pass gives sums and counts.
@@ -76,8 +82,7 @@ pub fn fuse(scores: &[f32], g: &Geometry, p: &FuseParams) -> Vec<f32> {
         }
     }
     let (kw, kh) = blur_kernel(w, h, p);
-    let map = gaussian_blur(&map, w, h, kw, kh);
-    map.into_iter().map(|x| sigmoid(p.gain * (x as f64 - p.center)) as f32).collect()
+    gaussian_blur(&map, w, h, kw, kh)
 }
 
 /// Kernel sides: the smallest window's size rounded down to odd (reference, one level: 37×23 for
@@ -107,7 +112,7 @@ pub fn gaussian_blur(src: &[f32], w: usize, h: usize, kw: usize, kh: usize) -> V
     blur_axis(&tmp, w, h, &kernel(kh), false)
 }
 
-fn kernel(k: usize) -> Vec<f32> {
+pub(crate) fn kernel(k: usize) -> Vec<f32> {
     if k <= 1 {
         return vec![1.0];
     }

@@ -90,7 +90,7 @@ pub fn init(cfg: &Config, tasks: &[TaskKind]) -> Result<()> {
         return Ok(());
     }
     tch::manual_seed(cfg.annotator.train_seed as i64);
-    let ucfg = UNetConfig::new(&cfg.annotator);
+    let ucfg = UNetConfig::new(cfg);
     let model = Model::new(&ucfg, tch::Device::Cpu);
     let ck = Checkpoint { unet: ucfg, tasks: tasks.iter().map(|t| t.name().to_string()).collect(), epoch: 0, epochs: cfg.annotator.epochs, losses: vec![] };
     train::save(&dir, &model, &ck)?;

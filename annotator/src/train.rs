@@ -312,7 +312,7 @@ pub fn train(cfg: &Config, tasks: &[TaskKind]) -> Result<Checkpoint> {
     tch::set_num_threads(a.torch_threads as i32);
     tch::manual_seed(a.train_seed as i64);
     let layout = Layout::new(&cfg.run.dir);
-    let ucfg = UNetConfig::new(a);
+    let ucfg = UNetConfig::new(cfg);
     let set = LabelledSet::load(&layout, tasks, Split::Train, &ucfg, false)?;
     let positive = set.non_flat();
     let positives = positive.iter().filter(|&&p| p).count();

@@ -62,7 +62,7 @@ fn tree_and_water_instructions_peak_on_their_targets() {
             items.push((s.clone(), task, map));
         }
     }
-    let ucfg = UNetConfig::new(&cfg.annotator);
+    let ucfg = UNetConfig::new(&cfg);
     let set = LabelledSet::from_parts(items, &ucfg, false);
     let positive = set.non_flat();
     let model = Model::new(&ucfg, tch::Device::Cpu);

@@ -84,7 +84,7 @@ fn concurrent_clients_get_one_at_a_time_maps_and_errors_for_bad_requests() {
     .unwrap();
     // A random-initialised U-Net that knows "log" only: "water" must be NOT_READY.
     tch::manual_seed(5);
-    let ucfg = UNetConfig::new(&cfg.annotator);
+    let ucfg = UNetConfig::new(&cfg);
     let model = Model::new(&ucfg, tch::Device::Cpu);
     let ck = Checkpoint { unet: ucfg, tasks: vec!["log".into()], epoch: 1, epochs: 1, losses: vec![0.0] };
     let unet_dir = annotator::dataset::Layout::new(dir.path()).unet_dir();

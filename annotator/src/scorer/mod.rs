@@ -1,7 +1,7 @@
 //! Relevance of a window's 16-frame zoom clip to the instruction: MineCLIP's role in the paper.
 //! One trait, chosen by `annotator.scorer`.
 
-mod semantic;
+pub(crate) mod semantic;
 mod torchscript;
 
 pub use semantic::SemanticScorer;

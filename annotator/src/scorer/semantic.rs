@@ -74,7 +74,7 @@ impl SemanticScorer {
 }
 
 /// Gaussian weights over [lo, hi) centred on the middle, σ = `sigma`·(hi − lo), summing to 1.
-fn weights(lo: usize, hi: usize, sigma: f64) -> Vec<f64> {
+pub(crate) fn weights(lo: usize, hi: usize, sigma: f64) -> Vec<f64> {
     let (c, s) = ((lo + hi) as f64 / 2.0, sigma * (hi - lo) as f64);
     let v: Vec<f64> = (lo..hi).map(|i| (-(i as f64 + 0.5 - c).powi(2) / (2.0 * s * s)).exp()).collect();
     let t: f64 = v.iter().sum();

@@ -1,6 +1,7 @@
 //! The multimodal U-Net (paper §3.2.2 and appendix, reference §4.2): a Swin-Unet whose encoder
 //! features are fused with the instruction at every scale, and a sigmoid affordance map out.
 
+pub mod explore;
 mod fusion;
 pub(crate) mod smooth;
 mod swin;
@@ -8,7 +9,8 @@ mod swin;
 pub use fusion::TextFusion;
 
 use crate::text::{TextEncoder, TextFeatures};
-use common::config::AnnotatorConfig;
+use common::config::Config;
+use explore::{ExploreHead, ExploreHeadConfig};
 use serde::{Deserialize, Serialize};
 use smooth::Smooth;
 use swin::{PatchExpand, PatchMerging, SwinBlock};
@@ -38,6 +40,10 @@ pub struct UNetConfig {
     /// σ of the logits' fixed blur in map pixels, 0 = none (checkpoints from before it have none).
     #[serde(default)]
     pub smooth: f64,
+    /// The exploration head's geometry, None = a plain sigmoid map (checkpoints from before it
+    /// have none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub explore: Option<ExploreHeadConfig>,
     pub depths: Vec<i64>,
     pub heads: Vec<i64>,
     pub window: i64,
@@ -67,10 +73,12 @@ impl UNetConfig {
     /// A one-stage network on 32×32 maps for unit tests, smaller than any preset.
     #[cfg(test)]
     pub(crate) fn unit_test() -> Self {
-        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, pos: 0, smooth: 0.0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
+        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, pos: 0, smooth: 0.0, explore: None, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
     }
 
-    pub fn new(c: &AnnotatorConfig) -> Self {
+    /// The annotator's network; the exploration head's windows lie on the world's render size.
+    pub fn new(cfg: &Config) -> Self {
+        let c = &cfg.annotator;
         Self {
             input: c.unet_input as i64,
             patch: c.unet_patch as i64,
@@ -79,6 +87,7 @@ impl UNetConfig {
             smooth: c.unet_smooth,
             stem: c.unet_stem as i64,
             pos: c.unet_pos as i64,
+            explore: c.unet_explore.then(|| ExploreHeadConfig::new(c, cfg.world.render_width, cfg.world.render_height)),
             depths: c.unet_depths.iter().map(|&d| d as i64).collect(),
             heads: c.unet_heads.iter().map(|&d| d as i64).collect(),
             window: c.unet_window as i64,
@@ -107,6 +116,7 @@ pub struct UNet {
     pixel: Option<PixelPath>,
     head: nn::Linear,
     smooth: Option<Smooth>,
+    explore: Option<ExploreHead>,
 }
 
 /// Two 3×3 convolutions on the input at full resolution, and a join of their features with the
@@ -184,6 +194,7 @@ impl UNet {
             pixel: (cfg.pixel > 0).then(|| PixelPath::new(p / "pixel", cfg.pixel_channels(), cfg.pixel, cfg.embed, cfg.pos, cfg.input)),
             head: nn::linear(p / "head", cfg.embed, 1, nn::LinearConfig { bias: false, ..Default::default() }),
             smooth: Smooth::new(cfg.smooth, p.device()),
+            explore: cfg.explore.as_ref().map(|e| ExploreHead::new(e, cfg.input, p.device())),
         }
     }
 
@@ -229,9 +240,12 @@ impl UNet {
         if let Some(p) = &self.pixel {
             x = p.forward(&pixels, &x);
         }
-        let logits = self.head.forward(&x).squeeze_dim(3);
-        match &self.smooth {
-            Some(s) => s.forward(&logits),
+        let mut logits = self.head.forward(&x).squeeze_dim(3);
+        if let Some(s) = &self.smooth {
+            logits = s.forward(&logits);
+        }
+        match &self.explore {
+            Some(e) => e.forward(&logits),
             None => logits,
         }
     }

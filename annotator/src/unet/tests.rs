@@ -25,6 +25,23 @@ fn maps_have_the_input_size_and_lie_in_0_1() {
     }
 }
 
+#[test]
+fn the_exploration_head_gives_maps_of_the_input_size_and_starts_dark() {
+    tch::manual_seed(0);
+    let explore = Some(explore::ExploreHeadConfig::new(&common::config::AnnotatorConfig::default(), 128, 80));
+    let cfg = UNetConfig { explore, ..tiny() };
+    let m = Model::new(&cfg, Device::Cpu);
+    let x = Tensor::randint(255, [3, 3, 32, 32], (Kind::Uint8, Device::Cpu));
+    let y = m.predict(&x, &ids("Cut a tree.", 3));
+    assert_eq!(y.size(), [3, 32, 32]);
+    // A fresh network's target share is ≈ 0.0025 on average: a dark map, as most annotations are.
+    let (lo, hi, mean) = (y.min().double_value(&[]), y.max().double_value(&[]), y.mean(Kind::Float).double_value(&[]));
+    assert!(lo > 0.0 && hi < 1.0 && mean < 0.1, "range {lo}..{hi}, mean {mean}");
+    // The head's geometry travels in the checkpoint's description.
+    let back: UNetConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
+    assert_eq!(back, cfg);
+}
+
 /// The reference's TIA, for contrast: one text query broadcast to every token; keys and values are
 /// the image tokens; no residual.
 fn reference_tia(x: &Tensor, text: &Tensor) -> Tensor {
@@ -70,10 +87,10 @@ fn fusion_output_depends_on_where_things_are_unlike_the_reference_tia() {
 
 #[test]
 fn the_paper_preset_builds_at_224() {
-    let mut c = common::config::Config::load(Some("paper"), None, &[]).unwrap().annotator;
-    c.unet_embed = 12; // keep the test light; the shapes are those of the paper's model
-    c.unet_heads = vec![1, 2, 4, 8];
-    c.text_dim = 16;
+    let mut c = common::config::Config::load(Some("paper"), None, &[]).unwrap();
+    c.annotator.unet_embed = 12; // keep the test light; the shapes are those of the paper's model
+    c.annotator.unet_heads = vec![1, 2, 4, 8];
+    c.annotator.text_dim = 16;
     let m = Model::new(&UNetConfig::new(&c), Device::Cpu);
     let y = m.predict(&Tensor::zeros([1, 3, 224, 224], (Kind::Uint8, Device::Cpu)), &ids("Mine iron ore.", 1));
     assert_eq!(y.size(), [1, 224, 224]);

@@ -105,6 +105,16 @@ pub struct AnnotatorConfig {
     /// (not in the paper): the annotations are smooth blobs, and a map expanded from 4×4-pixel
     /// tokens jitters from pixel to pixel, which moves its peak off the blob's top. 0 = none.
     pub unet_smooth: f64,
+    /// The exploration head (not in the paper): the network's last layer is the annotation's own
+    /// arithmetic. It predicts, per map pixel, the share the instruction's target fills; every
+    /// exploration window scores that share as the `semantic` scorer does, and the scores are fused
+    /// as `annotate` fuses them (average over the covering windows, blur, sigmoid), with this
+    /// config's geometry at the world's render size. Where the windows put a small target's spot
+    /// is then exact instead of learned. `train_zoom` moves frames against the windows, so it needs
+    /// `train_zoom = 0`. Left out of the config file while false, so that it does not change the
+    /// annotator's fingerprint.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub unet_explore: bool,
     /// Swin blocks per encoder stage; the last stage is the bottleneck. Decoder mirrors them.
     pub unet_depths: Vec<usize>,
     /// Attention heads per stage.
@@ -188,6 +198,7 @@ impl Default for AnnotatorConfig {
             unet_embed: 32,
             unet_pixel: 0,
             unet_smooth: 0.0,
+            unet_explore: false,
             unet_stem: 0,
             unet_pos: 0,
             unet_depths: vec![2, 2, 2],
@@ -309,6 +320,9 @@ impl AnnotatorConfig {
         if self.unet_pos > 0 && self.unet_pixel == 0 {
             return bad("unet_pos", self.unet_pos.to_string(), "0 unless unet_pixel is set (the pixel path reads it)");
         }
+        if self.unet_explore && self.train_zoom > 0.0 {
+            return bad("unet_explore", "true".into(), "false unless annotator.train_zoom = 0 (the zoom augmentation moves frames against the exploration windows the head is built on)");
+        }
         if self.unet_window == 0 || self.text_dim == 0 || self.text_max_tokens == 0 || self.batch == 0 {
             return bad("unet_window/text_dim/text_max_tokens/batch", "0".into(), "at least 1");
         }
@@ -342,4 +356,8 @@ impl AnnotatorConfig {
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }

@@ -66,6 +66,9 @@ fn impossible_values_are_refused() {
     assert!(e.contains("annotator.fine_top_k = 4") && e.contains("fine_window_frac"), "{e}");
     let e = Config::load(None, None, &["annotator.fine_top_k=82".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.fine_top_k = 82") && e.contains("81"), "{e}");
+    let e = Config::load(Some("cpu"), None, &["annotator.unet_explore=true".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.unet_explore") && e.contains("train_zoom"), "{e}");
+    Config::load(Some("cpu"), None, &["annotator.unet_explore=true".into(), "annotator.train_zoom=0".into()]).unwrap();
     let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
     assert!(e.contains("section.key=value"), "{e}");
     let e = Config::load(None, None, &["replay.reward_share=1.5".into()]).unwrap_err().to_string();
@@ -94,8 +97,10 @@ fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
         assert_ne!(base, fp(&[changed]), "{changed} must change the hash");
     }
     assert_ne!(fp(&["annotator.unet_pixel=8"]), fp(&["annotator.unet_pixel=8", "annotator.unet_pos=4"]), "unet_pos must change the hash");
-    // Left out of the TOML at its default, so that adding the key kept every earlier hash.
-    assert!(!Config::load(Some("cpu"), None, &[]).unwrap().to_toml().contains("fine_top_k"));
+    assert_ne!(fp(&["annotator.train_zoom=0"]), fp(&["annotator.train_zoom=0", "annotator.unet_explore=true"]), "unet_explore must change the hash");
+    // Left out of the TOML at their defaults, so that adding the keys kept every earlier hash.
+    let toml = Config::load(Some("cpu"), None, &[]).unwrap().to_toml();
+    assert!(!toml.contains("fine_top_k") && !toml.contains("unet_explore"), "{toml}");
     for same in ["annotator.serve_workers=1", "annotator.torch_threads=2", "annotator.strip_frames=2", "actor.count=4", "model.deter=128"] {
         assert_eq!(base, fp(&[same]), "{same} must not change the hash");
     }
