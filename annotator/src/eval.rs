@@ -312,7 +312,7 @@ pub fn write_strip(path: &Path, rows: &[StripRow]) -> Result<()> {
 /// What eval keeps of one task's frames as it reads them a part at a time: the judgements, the
 /// MSE's sum, and the candidate strip rows. Holding every frame at render resolution for the
 /// strips took ≈ 0.33 MB a frame (7–10 GB for 20,000 training frames).
-pub struct Tally {
+pub struct Tally<'h> {
     n: usize,
     judged: Vec<Judged>,
     squared_error: f64,
@@ -323,17 +323,17 @@ pub struct Tally {
     /// The first `n` non-flat frames whose U-Net peak misses.
     missed: Vec<StripRow>,
     /// For [`Metrics::explore_oracle_agreement`].
-    head: Option<ExploreHead>,
+    head: Option<&'h ExploreHead>,
 }
 
-impl Tally {
+impl<'h> Tally<'h> {
     /// `n`: rows per strip.
     pub fn new(n: usize) -> Self {
         Self { n, judged: Vec::new(), squared_error: 0.0, cells: 0, peaked: Vec::new(), flat: Vec::new(), missed: Vec::new(), head: None }
     }
 
     /// Also judges the exploration head fed each frame's true target share.
-    pub fn with_explore_oracle(self, head: ExploreHead) -> Self {
+    pub fn with_explore_oracle(self, head: &'h ExploreHead) -> Self {
         Self { head: Some(head), ..self }
     }
 
@@ -341,7 +341,7 @@ impl Tally {
     pub fn add(&mut self, set: &LabelledSet, pred: &Tensor) {
         self.squared_error += pred.mse_loss(&set.targets, tch::Reduction::Sum).double_value(&[]);
         self.cells += pred.numel();
-        let judged = judge(set, pred, self.head.as_ref());
+        let judged = judge(set, pred, self.head);
         for i in missed_rows(&judged, self.n - self.missed.len()) {
             self.missed.push(StripRow::of(set, pred, i));
         }
@@ -394,9 +394,9 @@ pub fn eval(cfg: &Config, tasks: &[TaskKind], split: Split) -> Result<Vec<Metric
     let mut views = Vec::new();
     let parts: Vec<Vec<usize>> = tasks.iter().map(|&t| layout.labelled_parts(t, split)).collect();
     let bar = crate::progress::bar(parts.iter().map(Vec::len).sum::<usize>() as u64, "eval");
+    let head = ExploreHead::new(&ExploreHeadConfig::new(&cfg.annotator, cfg.world.render_width, cfg.world.render_height), model.net.cfg.input, tch::Device::Cpu);
     for (&task, parts) in tasks.iter().zip(&parts) {
-        let head = ExploreHead::new(&ExploreHeadConfig::new(&cfg.annotator, cfg.world.render_width, cfg.world.render_height), model.net.cfg.input, tch::Device::Cpu);
-        let mut tally = Tally::new(cfg.annotator.strip_frames).with_explore_oracle(head);
+        let mut tally = Tally::new(cfg.annotator.strip_frames).with_explore_oracle(&head);
         let mut view = Views::default();
         for &p in parts {
             let set = LabelledSet::load_part(&layout, task, split, p, &model.net.cfg, true)?;

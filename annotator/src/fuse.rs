@@ -39,50 +39,50 @@ pub fn fuse(scores: &[f32], g: &Geometry, p: &FuseParams) -> Vec<f32> {
 pub fn blurred_average(scores: &[f32], g: &Geometry, p: &FuseParams) -> Vec<f32> {
     assert_eq!(scores.len(), g.windows.len(), "one score per window");
     let (w, h) = (g.width, g.height);
-    // 2-D difference arrays: each box is four updates, one prefix-sum pass gives sums and counts.
+    let sum = box_sums(g, p, |i| scores[i] as f64);
+    let map: Vec<f32> = sum.iter().zip(cover_denominators(g, p)).map(|(&a, d)| if d > 0.0 { (a / d) as f32 } else { 0.0 }).collect();
+    let (kw, kh) = blur_kernel(w, h, p);
+    gaussian_blur(&map, w, h, kw, kh)
+}
+
+/// Per pixel (H×W), what its average divides by: the boxes written over it plus the guard.
+/// Every pixel is covered (the last frame's box is the window and the windows tile the frame);
+/// the guard only matters as the reference's bias, see `fuse_guard`.
+pub fn cover_denominators(g: &Geometry, p: &FuseParams) -> Vec<f64> {
+    box_sums(g, p, |_| 1.0).into_iter().map(|c| c.round() + p.guard).collect()
+}
+
+/// Per pixel (H×W), the sum of `value(window)` over the boxes written over it: 2-D difference
+/// arrays, each box four updates, then one prefix-sum pass.
+fn box_sums(g: &Geometry, p: &FuseParams, value: impl Fn(usize) -> f64) -> Vec<f64> {
+    let (w, h) = (g.width, g.height);
     let stride = w + 1;
     let mut sum = vec![0f64; stride * (h + 1)];
-    let mut cnt = vec![0f64; stride * (h + 1)];
-    for (zooms, &s) in g.zooms.iter().zip(scores) {
+    for (wi, zooms) in g.zooms.iter().enumerate() {
+        let v = value(wi);
         for b in &zooms[p.write_from_frame..] {
             for (idx, sign) in [(b.y0 * stride + b.x0, 1.0), (b.y0 * stride + b.x1, -1.0), (b.y1 * stride + b.x0, -1.0), (b.y1 * stride + b.x1, 1.0)] {
-                sum[idx] += sign * s as f64;
-                cnt[idx] += sign;
+                sum[idx] += sign * v;
             }
         }
     }
     for y in 0..=h {
         for x in 0..=w {
             let i = y * stride + x;
-            let (mut a, mut c) = (sum[i], cnt[i]);
+            let mut a = sum[i];
             if x > 0 {
                 a += sum[i - 1];
-                c += cnt[i - 1];
             }
             if y > 0 {
                 a += sum[i - stride];
-                c += cnt[i - stride];
             }
             if x > 0 && y > 0 {
                 a -= sum[i - stride - 1];
-                c -= cnt[i - stride - 1];
             }
             sum[i] = a;
-            cnt[i] = c;
         }
     }
-    let mut map = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let c = cnt[y * stride + x].round();
-            // Every pixel is covered (the last frame's box is the window and the windows tile the
-            // frame); the guard only matters as the reference's bias, see `fuse_guard`.
-            let denom = c + p.guard;
-            map[y * w + x] = if denom > 0.0 { (sum[y * stride + x] / denom) as f32 } else { 0.0 };
-        }
-    }
-    let (kw, kh) = blur_kernel(w, h, p);
-    gaussian_blur(&map, w, h, kw, kh)
+    sum.chunks(stride).take(h).flat_map(|row| row[..w].iter().copied()).collect()
 }
 
 /// Kernel sides: the smallest window's size rounded down to odd (reference, one level: 37×23 for

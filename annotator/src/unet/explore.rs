@@ -186,22 +186,14 @@ fn fill_matrix(g: &Geometry, a: &AnnotatorConfig, side: usize) -> Tensor {
 /// libtorch over all windows at once (the Rust blur would take ≈ 1 s a head).
 fn fuse_matrix(g: &Geometry, p: &FuseParams, side: i64) -> Tensor {
     let (w, h, n) = (g.width, g.height, g.windows.len());
-    let written = |zooms: &[PxBox]| zooms[p.write_from_frame..].to_vec();
-    let mut cover = vec![0f64; w * h];
-    for zooms in &g.zooms {
-        for b in written(zooms) {
-            for y in b.y0..b.y1 {
-                cover[y * w + b.x0..y * w + b.x1].iter_mut().for_each(|c| *c += 1.0);
-            }
-        }
-    }
+    let denom = fuse::cover_denominators(g, p);
     let mut avg = vec![0f32; n * w * h];
     for (wi, zooms) in g.zooms.iter().enumerate() {
         let img = &mut avg[wi * w * h..(wi + 1) * w * h];
-        for b in written(zooms) {
+        for b in &zooms[p.write_from_frame..] {
             for y in b.y0..b.y1 {
                 for x in b.x0..b.x1 {
-                    let d = cover[y * w + x] + p.guard;
+                    let d = denom[y * w + x];
                     if d > 0.0 {
                         img[y * w + x] += (1.0 / d) as f32;
                     }
