@@ -109,8 +109,8 @@ fn oracle_hit(blur: &Smooth, share: Vec<f32>, s: usize, top: &[bool]) -> bool {
 }
 
 /// Whether the peak of the exploration head's map from the target's true share lies in `top`.
-fn explore_oracle_hit(head: &ExploreHead, share: Vec<f32>, s: usize, top: &[bool]) -> bool {
-    let m = head.from_share(&Tensor::from_slice(&share).view([1, -1]));
+fn explore_oracle_hit(head: &ExploreHead, share: &[f32], s: usize, top: &[bool]) -> bool {
+    let m = head.from_share(&Tensor::from_slice(share).view([1, -1]));
     let (x, y) = peak(&Vec::<f32>::try_from(m.flatten(0, -1)).expect("f32 map"), s);
     top[y * s + x]
 }
@@ -177,7 +177,7 @@ pub fn judge(set: &LabelledSet, pred: &Tensor, head: Option<&ExploreHead>) -> Ve
                     let (w, h) = (sm.meta.width as usize, sm.meta.height as usize);
                     let under = |cell| class_under(&sm.semantic, w, h, s, cell) == target;
                     let share = class_share(&sm.semantic, w, h, s, target);
-                    let explore = head.map(|e| explore_oracle_hit(e, share.clone(), s, &top));
+                    let explore = head.map(|e| explore_oracle_hit(e, &share, s, &top));
                     let oracle = oracle_hit(&blur, share, s, &top);
                     (Some(fill(&sm.semantic, target)), Some(under((x, y))), Some((0..s * s).any(|k| top[k] && under((k % s, k / s)))), Some(oracle), explore)
                 }
