@@ -73,7 +73,7 @@ fn pipeline(model: &Model, frames: &[MapRequest]) -> Vec<Vec<f32>> {
     }
     let cfg = &model.net.cfg;
     let sized: Vec<(&[u8], usize, usize)> = frames.iter().map(|f| (&f.rgb[..f.width * f.height * 3], f.width, f.height)).collect();
-    let images = unet::resize_frames(&sized, cfg.image_side());
+    let images = unet::resize_frames(&sized, cfg.image_size());
     let ids: Vec<Tensor> = frames.iter().map(|f| Tensor::from_slice(&tokenize(f.task.instruction(), cfg.max_tokens as usize)).view([1, -1])).collect();
     let pred = model.predict(&images, &Tensor::cat(&ids, 0));
     let (w, h) = (frames[0].width, frames[0].height);

@@ -23,6 +23,12 @@ pub struct LabelledSet {
     pub images: Tensor,
     /// [N, S, S] in [0, 1].
     pub targets: Tensor,
+    /// [N, S, S]: the share of each map pixel the task's target fills in the semantic map
+    /// (`train_share_loss`'s label).
+    pub shares: Tensor,
+    /// With the detector, [N, H, W] u8 at its frame size: 1 where the semantic map shows the
+    /// task's target (its per-pixel label); else empty.
+    pub masks: Tensor,
     /// [N, T] int64.
     pub ids: Tensor,
     pub tasks: Vec<TaskKind>,
@@ -96,6 +102,8 @@ struct SetBuilder<'a> {
     keep_samples: bool,
     images: Vec<Tensor>,
     targets: Vec<Tensor>,
+    shares: Vec<Tensor>,
+    masks: Vec<Tensor>,
     ids: Vec<Tensor>,
     tasks: Vec<TaskKind>,
     samples: Vec<Sample>,
@@ -104,18 +112,28 @@ struct SetBuilder<'a> {
 
 impl<'a> SetBuilder<'a> {
     fn new(cfg: &'a UNetConfig, keep_samples: bool) -> Self {
-        Self { cfg, keep_samples, images: Vec::new(), targets: Vec::new(), ids: Vec::new(), tasks: Vec::new(), samples: Vec::new(), labels: Vec::new() }
+        Self { cfg, keep_samples, images: Vec::new(), targets: Vec::new(), shares: Vec::new(), masks: Vec::new(), ids: Vec::new(), tasks: Vec::new(), samples: Vec::new(), labels: Vec::new() }
     }
 
     fn push(&mut self, items: Vec<(Sample, TaskKind, Vec<f32>)>) {
-        let (s, side) = (self.cfg.input, self.cfg.image_side());
+        let (s, size) = (self.cfg.input, self.cfg.image_size());
         for chunk in items.chunks(64) {
             let frames: Vec<(&[u8], usize, usize)> = chunk.iter().map(|(x, _, _)| (&x.rgb[..], x.meta.width as usize, x.meta.height as usize)).collect();
-            self.images.push(unet::resize_frames(&frames, side));
+            self.images.push(unet::resize_frames(&frames, size));
             for (x, task, map) in chunk {
                 let (w, h) = (x.meta.width as i64, x.meta.height as i64);
                 let m = Tensor::from_slice(map).view([1, 1, h, w]);
                 self.targets.push(unet::resize(&m, s, s).view([1, s, s]).clamp(0.0, 1.0));
+                // Synthetic frames may come without a semantic map: no target anywhere then.
+                let share = if x.semantic.len() == (w * h) as usize {
+                    crate::eval::class_share(&x.semantic, w as usize, h as usize, s as usize, task.target_class())
+                } else {
+                    vec![0.0; (s * s) as usize]
+                };
+                self.shares.push(Tensor::from_slice(&share).view([1, s, s]));
+                if self.cfg.detector > 0 {
+                    self.masks.push(target_mask(x, task.target_class(), size));
+                }
                 self.ids.push(Tensor::from_slice(&tokenize(task.instruction(), self.cfg.max_tokens as usize)).view([1, -1]));
                 self.tasks.push(*task);
             }
@@ -130,8 +148,24 @@ impl<'a> SetBuilder<'a> {
 
     fn finish(self) -> LabelledSet {
         let cat = |v: Vec<Tensor>| if v.is_empty() { Tensor::zeros([0], (tch::Kind::Float, Device::Cpu)) } else { Tensor::cat(&v, 0) };
-        LabelledSet { images: cat(self.images), targets: cat(self.targets), ids: cat(self.ids), tasks: self.tasks, samples: self.samples, labels: self.labels }
+        LabelledSet { images: cat(self.images), targets: cat(self.targets), shares: cat(self.shares), masks: cat(self.masks), ids: cat(self.ids), tasks: self.tasks, samples: self.samples, labels: self.labels }
     }
+}
+
+/// [1, H, W] u8: 1 where the frame pixel nearest each of H×W shows `class` (0 without a semantic map).
+fn target_mask(x: &Sample, class: u8, (h, w): (i64, i64)) -> Tensor {
+    let (fw, fh) = (x.meta.width as usize, x.meta.height as usize);
+    let (h, w) = (h as usize, w as usize);
+    let mut m = vec![0u8; h * w];
+    if x.semantic.len() == fw * fh {
+        for y in 0..h {
+            let row = ((y * fh + fh / 2) / h).min(fh - 1) * fw;
+            for (i, v) in m[y * w..(y + 1) * w].iter_mut().enumerate() {
+                *v = (x.semantic[row + ((i * fw + fw / 2) / w).min(fw - 1)] == class) as u8;
+            }
+        }
+    }
+    Tensor::from_slice(&m).view([1, h as i64, w as i64])
 }
 
 /// `unet.json` beside `unet.safetensors`.
@@ -282,17 +316,33 @@ pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSe
         let i = Tensor::from_slice(idx);
         let mut x = set.images.index_select(0, &i);
         let mut y = set.targets.index_select(0, &i);
+        let mut q = set.shares.index_select(0, &i);
+        let mut masks = (set.masks.numel() > 0).then(|| set.masks.index_select(0, &i));
         if a.train_zoom > 0.0 {
             (x, y) = augment(&x, &y, a.train_zoom, rng);
         } else if rand::Rng::random_bool(rng, 0.5) {
             x = x.flip([3]);
             y = y.flip([2]);
+            q = q.flip([2]);
+            masks = masks.map(|m| m.flip([2]));
         }
         let ids = set.ids.index_select(0, &i).to_device(dev);
         let y = y.to_device(dev);
-        let logits = model.net.forward_logits(&unet::normalize(&x, dev), &ids);
+        let out = model.net.forward_all(&unet::normalize(&x, dev), &ids);
+        let logits = out.map;
         let mse = logits.sigmoid().mse_loss(&y, tch::Reduction::Mean);
-        let loss = if a.train_peak_loss > 0.0 { &mse + peak_loss(&logits, &y, a.train_peak_from) * a.train_peak_loss } else { mse.shallow_clone() };
+        let mut loss = if a.train_peak_loss > 0.0 { &mse + peak_loss(&logits, &y, a.train_peak_from) * a.train_peak_loss } else { mse.shallow_clone() };
+        if a.train_share_loss > 0.0 {
+            // With the detector each frame pixel has its label; else each map cell its share.
+            let bce = match (out.pixels, masks, out.share) {
+                (Some(p), Some(m), _) => Some(p.binary_cross_entropy_with_logits::<Tensor>(&m.to_device(dev).to_kind(tch::Kind::Float), None, None, tch::Reduction::Mean)),
+                (_, _, Some(share)) => Some(share.clamp(1e-6, 1.0 - 1e-6).binary_cross_entropy::<Tensor>(&q.to_device(dev), None, tch::Reduction::Mean)),
+                _ => None,
+            };
+            if let Some(bce) = bce {
+                loss = loss + bce * a.train_share_loss;
+            }
+        }
         opt.backward_step(&loss);
         sum += mse.double_value(&[]) * idx.len() as f64;
         n += idx.len();
@@ -464,6 +514,38 @@ mod tests {
     }
 
     #[test]
+    fn the_share_label_is_the_targets_share_of_each_map_pixel() {
+        use crate::dataset::FrameMeta;
+        // 64×32 frames on the unit test's 32×32 map: each map pixel covers 2×1 frame pixels.
+        let (w, h) = (64usize, 32usize);
+        let meta = FrameMeta { task: "iron".into(), split: Split::Train, part: 0, index: 0, seed: 1, step: 0, width: w as u32, height: h as u32 };
+        let mut semantic = vec![world::semantic::STONE; w * h];
+        // One ore pixel at (10, 5), and a 4×2 patch at (40..44, 20..22).
+        semantic[5 * w + 10] = world::semantic::IRON_ORE;
+        for y in 20..22 {
+            semantic[y * w + 40..y * w + 44].fill(world::semantic::IRON_ORE);
+        }
+        let frame = |semantic: Vec<u8>| (Sample { meta: meta.clone(), rgb: vec![0; w * h * 3], semantic }, TaskKind::Iron, vec![0.0; w * h]);
+        let set = LabelledSet::from_parts(vec![frame(semantic.clone()), frame(Vec::new())], &UNetConfig::unit_test(), false);
+        assert_eq!(set.shares.size(), [2, 32, 32]);
+        let at = |i: i64, x: i64, y: i64| set.shares.double_value(&[i, y, x]);
+        assert_eq!(at(0, 5, 5), 0.5, "one of the cell's two pixels is ore");
+        assert_eq!((at(0, 20, 20), at(0, 21, 21), at(0, 22, 20)), (1.0, 1.0, 0.0));
+        assert_eq!(set.shares.get(0).sum(tch::Kind::Float).double_value(&[]), 4.5);
+        // A frame without a semantic map has no target anywhere.
+        assert_eq!(set.shares.get(1).abs().sum(tch::Kind::Float).double_value(&[]), 0.0);
+        assert_eq!(set.masks.numel(), 0, "no detector, no per-pixel labels");
+        // With the detector, every pixel of the frame (the head's frame size) has its label.
+        let explore = Some(crate::unet::explore::ExploreHeadConfig::new(&AnnotatorConfig::default(), w, h));
+        let cfg = UNetConfig { explore, detector: 4, ..UNetConfig::unit_test() };
+        let set = LabelledSet::from_parts(vec![frame(semantic.clone()), frame(Vec::new())], &cfg, false);
+        assert_eq!(set.masks.size(), [2, h as i64, w as i64]);
+        let want: Vec<u8> = semantic.iter().map(|&c| (c == world::semantic::IRON_ORE) as u8).collect();
+        assert_eq!(Vec::<u8>::try_from(set.masks.get(0).flatten(0, -1)).unwrap(), want);
+        assert_eq!(set.masks.get(1).sum(tch::Kind::Int64).int64_value(&[]), 0);
+    }
+
+    #[test]
     fn loading_part_by_part_gives_the_set_of_all_frames_at_once() {
         use crate::dataset::{FrameMeta, Label};
         let dir = tempfile::tempdir().unwrap();
@@ -492,7 +574,7 @@ mod tests {
         for keep in [true, false] {
             let parts = LabelledSet::load(&layout, &[task], Split::Train, &cfg, keep).unwrap();
             assert_eq!(parts.len(), 210);
-            assert!(parts.images.equal(&whole.images) && parts.targets.equal(&whole.targets) && parts.ids.equal(&whole.ids));
+            assert!(parts.images.equal(&whole.images) && parts.targets.equal(&whole.targets) && parts.shares.equal(&whole.shares) && parts.ids.equal(&whole.ids));
             assert_eq!(parts.tasks, whole.tasks);
             if keep {
                 assert_eq!(parts.labels, whole.labels);

@@ -23,7 +23,7 @@ use tch::{Device, Kind, Tensor};
 
 /// q = sigmoid(logit + this): a fresh network starts from a dark map (q ≈ 0.02), as most frames'
 /// annotations are, instead of every window half full.
-const Q_OFFSET: f64 = -6.0;
+pub(crate) const Q_OFFSET: f64 = -6.0;
 /// Keeps the fill's power differentiable where a window holds nothing.
 const FILL_EPS: f64 = 1e-4;
 
@@ -133,9 +133,18 @@ impl ExploreHead {
 
     /// The network's logits [B, S, S] → the map's logits [B, S, S] (its sigmoid is the map).
     pub fn forward(&self, logits: &Tensor) -> Tensor {
-        let b = logits.size()[0];
-        let q = (logits + Q_OFFSET).sigmoid().view([b, -1]);
-        self.from_share(&q).view([b, self.side, self.side])
+        self.map_logits(&self.share(logits))
+    }
+
+    /// The network's logits [B, S, S] → the target share q they stand for.
+    pub fn share(&self, logits: &Tensor) -> Tensor {
+        (logits + Q_OFFSET).sigmoid()
+    }
+
+    /// Target shares [B, S, S] → the map's logits [B, S, S].
+    pub fn map_logits(&self, q: &Tensor) -> Tensor {
+        let b = q.size()[0];
+        self.from_share(&q.view([b, -1])).view([b, self.side, self.side])
     }
 
     /// Target shares [B, S²] in [0, 1] → the map's logits [B, S²].

@@ -1,6 +1,7 @@
 //! The multimodal U-Net (paper §3.2.2 and appendix, reference §4.2): a Swin-Unet whose encoder
 //! features are fused with the instruction at every scale, and a sigmoid affordance map out.
 
+mod detector;
 pub mod explore;
 mod fusion;
 pub(crate) mod smooth;
@@ -10,12 +11,17 @@ pub use fusion::TextFusion;
 
 use crate::text::{TextEncoder, TextFeatures};
 use common::config::Config;
-use explore::{ExploreHead, ExploreHeadConfig};
+use detector::Detector;
+use explore::{ExploreHead, ExploreHeadConfig, Q_OFFSET};
 use serde::{Deserialize, Serialize};
 use smooth::Smooth;
 use swin::{PatchExpand, PatchMerging, SwinBlock};
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
+
+fn one() -> i64 {
+    1
+}
 
 /// MineCLIP's image statistics, which the reference normalises the U-Net's input with.
 pub const MEAN: [f64; 3] = [0.3331, 0.3245, 0.3051];
@@ -33,6 +39,10 @@ pub struct UNetConfig {
     /// patch embedding, 0 = none (checkpoints from before it have none).
     #[serde(default)]
     pub stem: i64,
+    /// Stride-2 convolutions in the stem: it reads the frame at `input`·2^this (checkpoints from
+    /// before it have one).
+    #[serde(default = "one")]
+    pub stem_layers: i64,
     /// Channels of the learned position map the pixel path reads, 0 = none (checkpoints from
     /// before it have none).
     #[serde(default)]
@@ -44,6 +54,10 @@ pub struct UNetConfig {
     /// have none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub explore: Option<ExploreHeadConfig>,
+    /// Channels of the target detector over the frame at the head's frame size, 0 = none
+    /// (checkpoints from before it have none); only with `explore`.
+    #[serde(default)]
+    pub detector: i64,
     pub depths: Vec<i64>,
     pub heads: Vec<i64>,
     pub window: i64,
@@ -55,9 +69,18 @@ impl UNetConfig {
     /// Side of the network's input image: `input`, or twice it with a stem; the map is `input`.
     pub fn image_side(&self) -> i64 {
         if self.stem > 0 {
-            2 * self.input
+            self.input << self.stem_layers
         } else {
             self.input
+        }
+    }
+
+    /// Height and width of the network's input: the head's frame with a detector (it reads every
+    /// pixel; the U-Net resizes to [`Self::image_side`] itself), else the U-Net's square.
+    pub fn image_size(&self) -> (i64, i64) {
+        match (&self.explore, self.detector > 0) {
+            (Some(e), true) => (e.frame[1] as i64, e.frame[0] as i64),
+            _ => (self.image_side(), self.image_side()),
         }
     }
 
@@ -73,7 +96,7 @@ impl UNetConfig {
     /// A one-stage network on 32×32 maps for unit tests, smaller than any preset.
     #[cfg(test)]
     pub(crate) fn unit_test() -> Self {
-        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, pos: 0, smooth: 0.0, explore: None, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
+        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, stem_layers: 1, pos: 0, smooth: 0.0, explore: None, detector: 0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
     }
 
     /// The annotator's network; the exploration head's windows lie on the world's render size.
@@ -86,8 +109,10 @@ impl UNetConfig {
             pixel: c.unet_pixel as i64,
             smooth: c.unet_smooth,
             stem: c.unet_stem as i64,
+            stem_layers: c.unet_stem_layers as i64,
             pos: c.unet_pos as i64,
             explore: c.unet_explore.then(|| ExploreHeadConfig::new(c, cfg.world.render_width, cfg.world.render_height)),
+            detector: if c.unet_explore { c.unet_detector as i64 } else { 0 },
             depths: c.unet_depths.iter().map(|&d| d as i64).collect(),
             heads: c.unet_heads.iter().map(|&d| d as i64).collect(),
             window: c.unet_window as i64,
@@ -97,11 +122,20 @@ impl UNetConfig {
     }
 }
 
+/// One forward pass: the map's logits [B, S, S]; with the exploration head its input q
+/// [B, S, S]; with the detector every frame pixel's logit [B, H, W].
+pub struct Forward {
+    pub map: Tensor,
+    pub share: Option<Tensor>,
+    pub pixels: Option<Tensor>,
+}
+
 #[derive(Debug)]
 pub struct UNet {
     pub cfg: UNetConfig,
     text: TextEncoder,
-    stem: Option<nn::Conv2D>,
+    /// The stem's convolutions, first to last (none without a stem).
+    stem: Vec<nn::Conv2D>,
     embed: nn::Conv2D,
     embed_norm: nn::LayerNorm,
     enc: Vec<Vec<SwinBlock>>,
@@ -117,6 +151,7 @@ pub struct UNet {
     head: nn::Linear,
     smooth: Option<Smooth>,
     explore: Option<ExploreHead>,
+    detector: Option<Detector>,
 }
 
 /// Two 3×3 convolutions on the input at full resolution, and a join of their features with the
@@ -177,7 +212,14 @@ impl UNet {
             text: TextEncoder::new(p / "text", cfg.text_dim, cfg.max_tokens),
             // A stride-2 convolution with a nonlinearity sees each input pixel before the tokens
             // average it away: an ore block's spots are one or two pixels at 128 and a tint at 64.
-            stem: (cfg.stem > 0).then(|| nn::conv2d(p / "stem", 3, cfg.stem, 3, nn::ConvConfig { stride: 2, padding: 1, ..Default::default() })),
+            stem: (0..if cfg.stem > 0 { cfg.stem_layers } else { 0 })
+                .map(|k| {
+                    let c = nn::ConvConfig { stride: 2, padding: 1, ..Default::default() };
+                    // The first keeps its name, so checkpoints from before the layers still load.
+                    let name = if k == 0 { "stem".to_string() } else { format!("stem{k}") };
+                    nn::conv2d(p / name.as_str(), if k == 0 { 3 } else { cfg.stem }, cfg.stem, 3, c)
+                })
+                .collect(),
             embed: nn::conv2d(p / "embed", cfg.pixel_channels(), cfg.embed, cfg.patch, conv),
             embed_norm: ln(p / "embed_norm", cfg.embed),
             enc: (0..stages).map(|s| blocks(p / "enc" / s, s)).collect(),
@@ -195,6 +237,10 @@ impl UNet {
             head: nn::linear(p / "head", cfg.embed, 1, nn::LinearConfig { bias: false, ..Default::default() }),
             smooth: Smooth::new(cfg.smooth, p.device()),
             explore: cfg.explore.as_ref().map(|e| ExploreHead::new(e, cfg.input, p.device())),
+            detector: match &cfg.explore {
+                Some(e) if cfg.detector > 0 => Some(Detector::new(p / "detector", cfg.detector, cfg.text_dim, e.frame, cfg.input)),
+                _ => None,
+            },
         }
     }
 
@@ -202,7 +248,7 @@ impl UNet {
         self.text.forward(ids)
     }
 
-    /// `images`: [B, 3, I, I] from [`normalize`], I = [`UNetConfig::image_side`]; `ids`: [B, T] from [`crate::text::tokenize`].
+    /// `images`: [B, 3, H, W] from [`normalize`], (H, W) = [`UNetConfig::image_size`]; `ids`: [B, T] from [`crate::text::tokenize`].
     /// Returns the map [B, S, S] in (0, 1).
     pub fn forward(&self, images: &Tensor, ids: &Tensor) -> Tensor {
         self.forward_logits(images, ids).sigmoid()
@@ -210,11 +256,40 @@ impl UNet {
 
     /// The map before its sigmoid, [B, S, S] (training's peak loss reads it).
     pub fn forward_logits(&self, images: &Tensor, ids: &Tensor) -> Tensor {
+        self.forward_share(images, ids).1
+    }
+
+    /// With the exploration head, its input, the target share q [B, S, S] in (0, 1) (training's
+    /// share loss reads it), beside the map's logits.
+    pub fn forward_share(&self, images: &Tensor, ids: &Tensor) -> (Option<Tensor>, Tensor) {
+        let f = self.forward_all(images, ids);
+        (f.share, f.map)
+    }
+
+    /// The map's logits and what training's share loss reads.
+    pub fn forward_all(&self, images: &Tensor, ids: &Tensor) -> Forward {
         let t = self.encode_text(ids);
-        let pixels = match &self.stem {
-            Some(stem) => stem.forward(images).gelu("none"),
+        let square = match &self.detector {
+            Some(_) => resize(images, self.cfg.image_side(), self.cfg.image_side()),
             None => images.shallow_clone(),
         };
+        let logits = self.trunk_logits(&square, &t);
+        match (&self.explore, &self.detector) {
+            (Some(e), Some(d)) => {
+                let (q, pixels) = d.forward(images, &t, &logits, Q_OFFSET);
+                Forward { map: e.map_logits(&q), share: Some(q), pixels: Some(pixels) }
+            }
+            (Some(e), None) => {
+                let q = e.share(&logits);
+                Forward { map: e.map_logits(&q), share: Some(q), pixels: None }
+            }
+            (None, _) => Forward { map: logits, share: None, pixels: None },
+        }
+    }
+
+    /// The network before the exploration head, [B, S, S], from its square input.
+    fn trunk_logits(&self, images: &Tensor, t: &TextFeatures) -> Tensor {
+        let pixels = self.stem.iter().fold(images.shallow_clone(), |x, conv| conv.forward(&x).gelu("none"));
         let mut x = self.embed_norm.forward(&self.embed.forward(&pixels).permute([0, 2, 3, 1]));
         let stages = self.enc.len();
         let mut skips = Vec::with_capacity(stages);
@@ -222,7 +297,7 @@ impl UNet {
             for b in &self.enc[s] {
                 x = b.forward(&x);
             }
-            x = self.fusions[s].forward(&x, &t);
+            x = self.fusions[s].forward(&x, t);
             if s + 1 < stages {
                 skips.push(x.shallow_clone());
                 x = self.merges[s].forward(&x);
@@ -244,10 +319,7 @@ impl UNet {
         if let Some(s) = &self.smooth {
             logits = s.forward(&logits);
         }
-        match &self.explore {
-            Some(e) => e.forward(&logits),
-            None => logits,
-        }
+        logits
     }
 }
 
@@ -255,7 +327,7 @@ impl UNet {
 /// reference's cv2 resize to 224×224). libtorch resizes u8 channels-last images in fixed point,
 /// 6–15× faster than through floats and within one level of them; through floats this resize
 /// took a tenth of the cpu preset's time per map.
-pub fn resize_frames(frames: &[(&[u8], usize, usize)], size: i64) -> Tensor {
+pub fn resize_frames(frames: &[(&[u8], usize, usize)], size: (i64, i64)) -> Tensor {
     // Frames of one size (the render size, the usual case) go through one resize call.
     if let Some(&(_, w, h)) = frames.first() {
         if frames.len() > 1 && frames.iter().all(|f| (f.1, f.2) == (w, h)) {
@@ -273,9 +345,9 @@ pub fn resize_frames(frames: &[(&[u8], usize, usize)], size: i64) -> Tensor {
     Tensor::cat(&parts, 0)
 }
 
-/// [B, h, w, 3] u8 → [B, 3, S, S] u8, contiguous.
-fn resize_u8(frames: &Tensor, size: i64) -> Tensor {
-    resize(&frames.permute([0, 3, 1, 2]), size, size).contiguous()
+/// [B, h, w, 3] u8 → [B, 3, H, W] u8, contiguous.
+fn resize_u8(frames: &Tensor, (h, w): (i64, i64)) -> Tensor {
+    resize(&frames.permute([0, 3, 1, 2]), h, w).contiguous()
 }
 
 /// [B, C, h, w] float or u8 → [B, C, H, W], antialiased bilinear (the same for frames, labels and maps).

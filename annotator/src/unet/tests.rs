@@ -42,6 +42,46 @@ fn the_exploration_head_gives_maps_of_the_input_size_and_starts_dark() {
     assert_eq!(back, cfg);
 }
 
+#[test]
+fn the_share_logits_are_what_the_exploration_head_turns_into_the_map() {
+    tch::manual_seed(0);
+    let explore = Some(explore::ExploreHeadConfig::new(&common::config::AnnotatorConfig::default(), 128, 80));
+    let cfg = UNetConfig { explore: explore.clone(), ..tiny() };
+    let m = Model::new(&cfg, Device::Cpu);
+    let x = super::normalize(&Tensor::randint(255, [2, 3, 32, 32], (Kind::Uint8, Device::Cpu)), Device::Cpu);
+    let (share, map) = tch::no_grad(|| m.net.forward_share(&x, &ids("Mine iron ore.", 2)));
+    let share = share.expect("the head's input");
+    let head = explore::ExploreHead::new(explore.as_ref().unwrap(), 32, Device::Cpu);
+    let want = head.from_share(&share.view([2, -1])).view([2, 32, 32]);
+    assert!(map.allclose(&want, 1e-5, 1e-5, false));
+    // Without the head there is nothing to supervise.
+    let plain = Model::new(&tiny(), Device::Cpu);
+    assert!(tch::no_grad(|| plain.net.forward_share(&x, &ids("Mine iron ore.", 2))).0.is_none());
+}
+
+#[test]
+fn the_detector_reads_every_frame_pixel_and_its_cell_means_are_the_heads_input() {
+    tch::manual_seed(0);
+    let explore = Some(explore::ExploreHeadConfig::new(&common::config::AnnotatorConfig::default(), 128, 80));
+    let cfg = UNetConfig { explore, detector: 8, ..tiny() };
+    assert_eq!(cfg.image_size(), (80, 128), "the frame at the head's size, not the U-Net's square");
+    let m = Model::new(&cfg, Device::Cpu);
+    let x = Tensor::randint(255, [2, 3, 80, 128], (Kind::Uint8, Device::Cpu));
+    assert_eq!(m.predict(&x, &ids("Mine iron ore.", 2)).size(), [2, 32, 32]);
+    let f = tch::no_grad(|| m.net.forward_all(&super::normalize(&x, Device::Cpu), &ids("Mine iron ore.", 2)));
+    let (q, pixels) = (f.share.unwrap(), f.pixels.unwrap());
+    assert_eq!(pixels.size(), [2, 80, 128]);
+    // 80 rows onto 32 cells: 2 or 3 rows each (y·32/80); 128 columns: 4 each.
+    let rows: Vec<i64> = (0..80).filter(|y| y * 32 / 80 == 5).collect();
+    let cell = pixels.sigmoid().index_select(1, &Tensor::from_slice(&rows)).narrow(2, 7 * 4, 4);
+    let want = cell.mean_dim([1i64, 2].as_slice(), false, Kind::Float);
+    let got = q.select(2, 7).select(1, 5);
+    assert!(got.allclose(&want, 1e-5, 1e-6, false), "{got:?} against {want:?}");
+    // The map is the head's arithmetic over q.
+    let head = explore::ExploreHead::new(cfg.explore.as_ref().unwrap(), 32, Device::Cpu);
+    assert!(f.map.allclose(&head.map_logits(&q), 1e-5, 1e-5, false));
+}
+
 /// The reference's TIA, for contrast: one text query broadcast to every token; keys and values are
 /// the image tokens; no residual.
 fn reference_tia(x: &Tensor, text: &Tensor) -> Tensor {

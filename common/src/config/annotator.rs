@@ -95,6 +95,12 @@ pub struct AnnotatorConfig {
     /// `unet_input`, before the patch embedding; the map stays `unet_input` (not in the paper).
     /// 0 = none: the frame is resized to `unet_input`, as the reference does.
     pub unet_stem: usize,
+    /// Stride-2 convolutions in that stem (not in the paper): the frame is resized to
+    /// `unet_input`·2^layers, so 2 reads a 256×160 render at 256×256, every rendered pixel, where 1
+    /// averages pairs of them (an ore block of one or two pixels into a faint tint). Left out of the
+    /// config file while 1, so that it does not change the annotator's fingerprint.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub unet_stem_layers: usize,
     /// Channels of a learned map of the image's positions (one vector per map pixel) that the
     /// pixel path reads beside its input (not in the paper). The annotation's cells are fixed in
     /// the frame (the exploration windows' edges), so where a small target's peak falls depends on
@@ -115,6 +121,14 @@ pub struct AnnotatorConfig {
     /// annotator's fingerprint.
     #[serde(default, skip_serializing_if = "is_false")]
     pub unet_explore: bool,
+    /// Channels of the target detector (not in the paper; needs `unet_explore`): learned features
+    /// of each pixel's quantised colour over the frame at the world's render size, scored by a last
+    /// layer made from the instruction; their sigmoids, with the U-Net's logits added and averaged
+    /// over each map cell, are the exploration head's target share. The U-Net alone sees the frame resized to its square input, where an
+    /// ore block of two render pixels is a tint. 0 = none. Left out of the config file while 0, so
+    /// that it does not change the annotator's fingerprint.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub unet_detector: usize,
     /// Swin blocks per encoder stage; the last stage is the bottleneck. Decoder mirrors them.
     pub unet_depths: Vec<usize>,
     /// Attention heads per stage.
@@ -149,6 +163,16 @@ pub struct AnnotatorConfig {
     /// its annotation alike: the zoom of walking toward a place, and shifts by parts of a patch.
     /// 0 = flips only.
     pub train_zoom: f64,
+    /// Weight of a per-pixel loss on the exploration head's input (not in the paper; needs
+    /// `unet_explore`): the binary cross-entropy between the network's target share q and the
+    /// share of each map pixel that the instruction's target class fills in the frame's semantic
+    /// map, the very input the `semantic` scorer made the annotation from. Like those labels it is
+    /// privileged ground truth used only in training; the U-Net still sees only pixels. A target
+    /// of one or two pixels is a speck in the annotation's blurred spot but a whole label here.
+    /// 0 = the annotation's losses only. Left out of the config file while 0, so that it does not
+    /// change the annotator's fingerprint.
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub train_share_loss: f64,
     /// libtorch intra-op threads for train/eval/serve. Above 1, run with OMP_WAIT_POLICY=PASSIVE on
     /// a shared machine: spinning OpenMP threads collapse throughput 5–10× (docs/annotator.md).
     pub torch_threads: usize,
@@ -199,7 +223,9 @@ impl Default for AnnotatorConfig {
             unet_pixel: 0,
             unet_smooth: 0.0,
             unet_explore: false,
+            unet_detector: 0,
             unet_stem: 0,
+            unet_stem_layers: 1,
             unet_pos: 0,
             unet_depths: vec![2, 2, 2],
             unet_heads: vec![2, 4, 8],
@@ -214,6 +240,7 @@ impl Default for AnnotatorConfig {
             train_peak_loss: 0.0,
             train_peak_from: 0.5,
             train_zoom: 0.0,
+            train_share_loss: 0.0,
             torch_threads: 1,
             strip_frames: 6,
             serve_max_batch: 32,
@@ -311,6 +338,9 @@ impl AnnotatorConfig {
         if self.unet_stem > 256 {
             return bad("unet_stem", self.unet_stem.to_string(), "0 (none) to 256 channels");
         }
+        if !(1..=3).contains(&self.unet_stem_layers) {
+            return bad("unet_stem_layers", self.unet_stem_layers.to_string(), "1 to 3 stride-2 convolutions");
+        }
         if self.unet_pixel > 256 {
             return bad("unet_pixel", self.unet_pixel.to_string(), "0 (none) to 256 channels");
         }
@@ -322,6 +352,18 @@ impl AnnotatorConfig {
         }
         if self.unet_explore && self.train_zoom > 0.0 {
             return bad("unet_explore", "true".into(), "false unless annotator.train_zoom = 0 (the zoom augmentation moves frames against the exploration windows the head is built on)");
+        }
+        if !(self.train_share_loss >= 0.0 && self.train_share_loss <= 100.0) {
+            return bad("train_share_loss", self.train_share_loss.to_string(), "in [0, 100] (0 = none)");
+        }
+        if self.unet_detector > 256 {
+            return bad("unet_detector", self.unet_detector.to_string(), "0 (none) to 256 channels");
+        }
+        if self.unet_detector > 0 && !self.unet_explore {
+            return bad("unet_detector", self.unet_detector.to_string(), "0 unless annotator.unet_explore = true (it makes the exploration head's input)");
+        }
+        if self.train_share_loss > 0.0 && !self.unet_explore {
+            return bad("train_share_loss", self.train_share_loss.to_string(), "0 unless annotator.unet_explore = true (it is a loss on the exploration head's input)");
         }
         if self.unet_window == 0 || self.text_dim == 0 || self.text_max_tokens == 0 || self.batch == 0 {
             return bad("unet_window/text_dim/text_max_tokens/batch", "0".into(), "at least 1");
@@ -356,6 +398,18 @@ impl AnnotatorConfig {
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
 }
 
 fn is_false(b: &bool) -> bool {

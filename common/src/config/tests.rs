@@ -69,6 +69,17 @@ fn impossible_values_are_refused() {
     let e = Config::load(Some("cpu"), None, &["annotator.unet_explore=true".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_explore") && e.contains("train_zoom"), "{e}");
     Config::load(Some("cpu"), None, &["annotator.unet_explore=true".into(), "annotator.train_zoom=0".into()]).unwrap();
+    let e = Config::load(None, None, &["annotator.train_share_loss=1".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.train_share_loss = 1") && e.contains("unet_explore"), "{e}");
+    let explore = |extra: &str| vec!["annotator.unet_explore=true".to_string(), "annotator.train_zoom=0".into(), extra.into()];
+    let e = Config::load(None, None, &explore("annotator.train_share_loss=-1")).unwrap_err().to_string();
+    assert!(e.contains("annotator.train_share_loss = -1") && e.contains("[0, 100]"), "{e}");
+    Config::load(None, None, &explore("annotator.train_share_loss=1")).unwrap();
+    let e = Config::load(None, None, &["annotator.unet_detector=16".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.unet_detector = 16") && e.contains("unet_explore"), "{e}");
+    Config::load(None, None, &explore("annotator.unet_detector=16")).unwrap();
+    let e = Config::load(None, None, &["annotator.unet_stem_layers=0".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.unet_stem_layers = 0") && e.contains("1 to 3"), "{e}");
     let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
     assert!(e.contains("section.key=value"), "{e}");
     let e = Config::load(None, None, &["replay.reward_share=1.5".into()]).unwrap_err().to_string();
@@ -98,9 +109,13 @@ fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
     }
     assert_ne!(fp(&["annotator.unet_pixel=8"]), fp(&["annotator.unet_pixel=8", "annotator.unet_pos=4"]), "unet_pos must change the hash");
     assert_ne!(fp(&["annotator.train_zoom=0"]), fp(&["annotator.train_zoom=0", "annotator.unet_explore=true"]), "unet_explore must change the hash");
+    let explore = ["annotator.train_zoom=0", "annotator.unet_explore=true"];
+    assert_ne!(fp(&explore), fp(&[explore[0], explore[1], "annotator.train_share_loss=1"]), "train_share_loss must change the hash");
     // Left out of the TOML at their defaults, so that adding the keys kept every earlier hash.
     let toml = Config::load(Some("cpu"), None, &[]).unwrap().to_toml();
-    assert!(!toml.contains("fine_top_k") && !toml.contains("unet_explore"), "{toml}");
+    for key in ["fine_top_k", "unet_explore", "train_share_loss", "unet_detector", "unet_stem_layers"] {
+        assert!(!toml.contains(key), "{key} in {toml}");
+    }
     for same in ["annotator.serve_workers=1", "annotator.torch_threads=2", "annotator.strip_frames=2", "actor.count=4", "model.deter=128"] {
         assert_eq!(base, fp(&[same]), "{same} must not change the hash");
     }
