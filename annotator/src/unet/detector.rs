@@ -17,6 +17,9 @@ use crate::text::TextFeatures;
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
+/// The gate starts open: sigmoid(0 + 4) ≈ 0.98 for a fresh U-Net's logits near 0.
+const GATE_OFFSET: f64 = 4.0;
+
 /// Bits kept of each colour channel: 32,768 colours, the lookup table's resolution above.
 const BITS: i64 = 5;
 
@@ -27,6 +30,8 @@ pub struct Detector {
     /// The pooled instruction → the last layer's weights and bias, [C + 1].
     text: nn::Linear,
     channels: i64,
+    /// The U-Net's logits gate the pixels' probabilities instead of adding to their logits.
+    gate: bool,
     /// Undoes [`super::normalize`]: frame = x·scale + shift, in 0..=255.
     scale: Tensor,
     shift: Tensor,
@@ -54,7 +59,7 @@ fn axis(full: i64, side: i64, device: Device) -> (Tensor, Tensor) {
 
 impl Detector {
     /// For frames of `frame` = [width, height] and maps of `side`².
-    pub fn new(p: nn::Path, channels: i64, text_dim: i64, frame: [usize; 2], side: i64) -> Self {
+    pub fn new(p: nn::Path, channels: i64, gate: bool, text_dim: i64, frame: [usize; 2], side: i64) -> Self {
         let device = p.device();
         let (cell_x, pool_x) = axis(frame[0] as i64, side, device);
         let (cell_y, pool_y) = axis(frame[1] as i64, side, device);
@@ -63,6 +68,7 @@ impl Detector {
             colours: p.var("colours", &[1 << (3 * BITS), channels], nn::Init::Randn { mean: 0.0, stdev: 0.1 }),
             text: nn::linear(&p / "text", text_dim, channels + 1, Default::default()),
             channels,
+            gate,
             scale: stat(super::STD),
             shift: stat(super::MEAN),
             cell_y,
@@ -88,7 +94,14 @@ impl Detector {
         let table = wb.narrow(1, 0, c).matmul(&self.colours.gelu("none").tr()) + wb.narrow(1, c, 1);
         let score = table.gather(1, &index, false).view([b, h, w]);
         let prior = prior.index_select(1, &self.cell_y).index_select(2, &self.cell_x);
-        let logits = score + prior + offset;
+        let logits = if self.gate {
+            // The surroundings may only lower a pixel's probability: a cell-wide raise lifts the
+            // stone around an ore block, and the head's windows add that up like a small target.
+            let p = (score + offset).sigmoid() * (prior + GATE_OFFSET).sigmoid();
+            p.clamp(1e-6, 1.0 - 1e-6).logit(None)
+        } else {
+            score + prior + offset
+        };
         let q = self.pool_y.matmul(&logits.sigmoid()).matmul(&self.pool_x);
         (q, logits)
     }
@@ -97,6 +110,28 @@ impl Detector {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_gate_lowers_a_pixel_but_never_raises_it_above_its_colours_own_probability() {
+        tch::manual_seed(5);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let add = Detector::new(vs.root() / "d", 8, false, 16, [40, 20], 8);
+        // The same weights, gated.
+        let gate = Detector { gate: true, ..Detector::new(vs.root() / "d", 8, false, 16, [40, 20], 8) };
+        let gate = Detector { colours: add.colours.shallow_clone(), text: nn::Linear { ws: add.text.ws.shallow_clone(), bs: add.text.bs.as_ref().map(|b| b.shallow_clone()) }, ..gate };
+        let frames = Tensor::randn([2, 3, 20, 40], (Kind::Float, Device::Cpu));
+        let t = TextFeatures { tokens: Tensor::zeros([2, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([2, 1], (Kind::Float, Device::Cpu)), pooled: Tensor::randn([2, 16], (Kind::Float, Device::Cpu)) };
+        let prior = |v: f64| Tensor::full([2, 8, 8], v, (Kind::Float, Device::Cpu));
+        let p = |d: &Detector, v: f64| d.forward(&frames, &t, &prior(v), -2.0).1.sigmoid();
+        // The colour's own probability: the additive detector with a neutral prior.
+        let own = p(&add, 0.0);
+        assert!(p(&gate, 30.0).allclose(&own, 1e-5, 1e-5, false), "an open gate leaves the colour's probability");
+        for v in [-10.0, 0.0, 10.0] {
+            let excess = (p(&gate, v) - &own).max().double_value(&[]);
+            assert!(excess < 1e-5, "prior {v}: raised by {excess}");
+        }
+        assert!((p(&add, 10.0) - &own).max().double_value(&[]) > 0.1, "the additive prior does raise pixels");
+    }
 
     #[test]
     fn the_cell_means_are_the_share_eval_counts() {

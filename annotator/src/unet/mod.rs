@@ -58,6 +58,10 @@ pub struct UNetConfig {
     /// (checkpoints from before it have none); only with `explore`.
     #[serde(default)]
     pub detector: i64,
+    /// The U-Net's logits gate the detector's pixels instead of adding to them (checkpoints from
+    /// before it add).
+    #[serde(default)]
+    pub detector_gate: bool,
     pub depths: Vec<i64>,
     pub heads: Vec<i64>,
     pub window: i64,
@@ -96,7 +100,7 @@ impl UNetConfig {
     /// A one-stage network on 32×32 maps for unit tests, smaller than any preset.
     #[cfg(test)]
     pub(crate) fn unit_test() -> Self {
-        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, stem_layers: 1, pos: 0, smooth: 0.0, explore: None, detector: 0, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
+        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, stem_layers: 1, pos: 0, smooth: 0.0, explore: None, detector: 0, detector_gate: false, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
     }
 
     /// The annotator's network; the exploration head's windows lie on the world's render size.
@@ -113,6 +117,7 @@ impl UNetConfig {
             pos: c.unet_pos as i64,
             explore: c.unet_explore.then(|| ExploreHeadConfig::new(c, cfg.world.render_width, cfg.world.render_height)),
             detector: if c.unet_explore { c.unet_detector as i64 } else { 0 },
+            detector_gate: c.unet_explore && c.unet_detector > 0 && c.unet_detector_gate,
             depths: c.unet_depths.iter().map(|&d| d as i64).collect(),
             heads: c.unet_heads.iter().map(|&d| d as i64).collect(),
             window: c.unet_window as i64,
@@ -238,7 +243,7 @@ impl UNet {
             smooth: Smooth::new(cfg.smooth, p.device()),
             explore: cfg.explore.as_ref().map(|e| ExploreHead::new(e, cfg.input, p.device())),
             detector: match &cfg.explore {
-                Some(e) if cfg.detector > 0 => Some(Detector::new(p / "detector", cfg.detector, cfg.text_dim, e.frame, cfg.input)),
+                Some(e) if cfg.detector > 0 => Some(Detector::new(p / "detector", cfg.detector, cfg.detector_gate, cfg.text_dim, e.frame, cfg.input)),
                 _ => None,
             },
         }

@@ -129,6 +129,11 @@ pub struct AnnotatorConfig {
     /// that it does not change the annotator's fingerprint.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub unet_detector: usize,
+    /// With the detector: the U-Net's logits gate each pixel's probability (a factor in (0, 1))
+    /// instead of adding to its logit, so the surroundings can lower a pixel but not raise it.
+    /// Left out of the config file while false.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub unet_detector_gate: bool,
     /// Swin blocks per encoder stage; the last stage is the bottleneck. Decoder mirrors them.
     pub unet_depths: Vec<usize>,
     /// Attention heads per stage.
@@ -224,6 +229,7 @@ impl Default for AnnotatorConfig {
             unet_smooth: 0.0,
             unet_explore: false,
             unet_detector: 0,
+            unet_detector_gate: false,
             unet_stem: 0,
             unet_stem_layers: 1,
             unet_pos: 0,
@@ -361,6 +367,9 @@ impl AnnotatorConfig {
         }
         if self.unet_detector > 0 && !self.unet_explore {
             return bad("unet_detector", self.unet_detector.to_string(), "0 unless annotator.unet_explore = true (it makes the exploration head's input)");
+        }
+        if self.unet_detector_gate && self.unet_detector == 0 {
+            return bad("unet_detector_gate", "true".into(), "false unless annotator.unet_detector > 0 (it gates the detector's pixels)");
         }
         if self.train_share_loss > 0.0 && !self.unet_explore {
             return bad("train_share_loss", self.train_share_loss.to_string(), "0 unless annotator.unet_explore = true (it is a loss on the exploration head's input)");

@@ -78,6 +78,8 @@ fn impossible_values_are_refused() {
     let e = Config::load(None, None, &["annotator.unet_detector=16".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_detector = 16") && e.contains("unet_explore"), "{e}");
     Config::load(None, None, &explore("annotator.unet_detector=16")).unwrap();
+    let e = Config::load(None, None, &explore("annotator.unet_detector_gate=true")).unwrap_err().to_string();
+    assert!(e.contains("annotator.unet_detector_gate = true") && e.contains("unet_detector > 0"), "{e}");
     let e = Config::load(None, None, &["annotator.unet_stem_layers=0".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_stem_layers = 0") && e.contains("1 to 3"), "{e}");
     let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
@@ -113,7 +115,7 @@ fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
     assert_ne!(fp(&explore), fp(&[explore[0], explore[1], "annotator.train_share_loss=1"]), "train_share_loss must change the hash");
     // Left out of the TOML at their defaults, so that adding the keys kept every earlier hash.
     let toml = Config::load(Some("cpu"), None, &[]).unwrap().to_toml();
-    for key in ["fine_top_k", "unet_explore", "train_share_loss", "unet_detector", "unet_stem_layers"] {
+    for key in ["fine_top_k", "unet_explore", "train_share_loss", "unet_detector", "unet_detector_gate", "unet_stem_layers"] {
         assert!(!toml.contains(key), "{key} in {toml}");
     }
     for same in ["annotator.serve_workers=1", "annotator.torch_threads=2", "annotator.strip_frames=2", "actor.count=4", "model.deter=128"] {
