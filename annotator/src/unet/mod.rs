@@ -70,7 +70,7 @@ pub struct UNetConfig {
 }
 
 impl UNetConfig {
-    /// Side of the network's input image: `input`, or twice it with a stem; the map is `input`.
+    /// Side of the U-Net's square input: `input`, or `input`·2^`stem_layers` with a stem; the map is `input`.
     pub fn image_side(&self) -> i64 {
         if self.stem > 0 {
             self.input << self.stem_layers
