@@ -23,8 +23,8 @@ pub struct LabelledSet {
     pub images: Tensor,
     /// [N, S, S] in [0, 1].
     pub targets: Tensor,
-    /// [N, S, S]: the share of each map pixel the task's target fills in the semantic map
-    /// (`train_share_loss`'s label).
+    /// With the exploration head and no detector, [N, S, S]: the share of each map pixel the
+    /// task's target fills in the semantic map (`train_share_loss`'s label); else empty.
     pub shares: Tensor,
     /// With the detector, [N, H, W] u8 at its frame size: 1 where the semantic map shows the
     /// task's target (its per-pixel label); else empty.
@@ -124,15 +124,17 @@ impl<'a> SetBuilder<'a> {
                 let (w, h) = (x.meta.width as i64, x.meta.height as i64);
                 let m = Tensor::from_slice(map).view([1, 1, h, w]);
                 self.targets.push(unet::resize(&m, s, s).view([1, s, s]).clamp(0.0, 1.0));
-                // Synthetic frames may come without a semantic map: no target anywhere then.
-                let share = if x.semantic.len() == (w * h) as usize {
-                    crate::eval::class_share(&x.semantic, w as usize, h as usize, s as usize, task.target_class())
-                } else {
-                    vec![0.0; (s * s) as usize]
-                };
-                self.shares.push(Tensor::from_slice(&share).view([1, s, s]));
+                // Only what the share loss can read: a set for eval or the preset holds neither.
                 if self.cfg.detector > 0 {
                     self.masks.push(target_mask(x, task.target_class(), size));
+                } else if self.cfg.explore.is_some() {
+                    // Synthetic frames may come without a semantic map: no target anywhere then.
+                    let share = if x.semantic.len() == (w * h) as usize {
+                        crate::eval::class_share(&x.semantic, w as usize, h as usize, s as usize, task.target_class())
+                    } else {
+                        vec![0.0; (s * s) as usize]
+                    };
+                    self.shares.push(Tensor::from_slice(&share).view([1, s, s]));
                 }
                 self.ids.push(Tensor::from_slice(&tokenize(task.instruction(), self.cfg.max_tokens as usize)).view([1, -1]));
                 self.tasks.push(*task);
@@ -316,14 +318,14 @@ pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSe
         let i = Tensor::from_slice(idx);
         let mut x = set.images.index_select(0, &i);
         let mut y = set.targets.index_select(0, &i);
-        let mut q = set.shares.index_select(0, &i);
+        let mut q = (set.shares.numel() > 0).then(|| set.shares.index_select(0, &i));
         let mut masks = (set.masks.numel() > 0).then(|| set.masks.index_select(0, &i));
         if a.train_zoom > 0.0 {
             (x, y) = augment(&x, &y, a.train_zoom, rng);
         } else if rand::Rng::random_bool(rng, 0.5) {
             x = x.flip([3]);
             y = y.flip([2]);
-            q = q.flip([2]);
+            q = q.map(|q| q.flip([2]));
             masks = masks.map(|m| m.flip([2]));
         }
         let ids = set.ids.index_select(0, &i).to_device(dev);
@@ -334,9 +336,9 @@ pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSe
         let mut loss = if a.train_peak_loss > 0.0 { &mse + peak_loss(&logits, &y, a.train_peak_from) * a.train_peak_loss } else { mse.shallow_clone() };
         if a.train_share_loss > 0.0 {
             // With the detector each frame pixel has its label; else each map cell its share.
-            let bce = match (out.pixels, masks, out.share) {
-                (Some(p), Some(m), _) => Some(p.binary_cross_entropy_with_logits::<Tensor>(&m.to_device(dev).to_kind(tch::Kind::Float), None, None, tch::Reduction::Mean)),
-                (_, _, Some(share)) => Some(share.clamp(1e-6, 1.0 - 1e-6).binary_cross_entropy::<Tensor>(&q.to_device(dev), None, tch::Reduction::Mean)),
+            let bce = match (out.pixels, masks, out.share, q) {
+                (Some(p), Some(m), _, _) => Some(p.binary_cross_entropy_with_logits::<Tensor>(&m.to_device(dev).to_kind(tch::Kind::Float), None, None, tch::Reduction::Mean)),
+                (_, _, Some(share), Some(q)) => Some(share.clamp(1e-6, 1.0 - 1e-6).binary_cross_entropy::<Tensor>(&q.to_device(dev), None, tch::Reduction::Mean)),
                 _ => None,
             };
             if let Some(bce) = bce {
@@ -526,7 +528,10 @@ mod tests {
             semantic[y * w + 40..y * w + 44].fill(world::semantic::IRON_ORE);
         }
         let frame = |semantic: Vec<u8>| (Sample { meta: meta.clone(), rgb: vec![0; w * h * 3], semantic }, TaskKind::Iron, vec![0.0; w * h]);
-        let set = LabelledSet::from_parts(vec![frame(semantic.clone()), frame(Vec::new())], &UNetConfig::unit_test(), false);
+        let explore = Some(crate::unet::explore::ExploreHeadConfig::new(&AnnotatorConfig::default(), w, h));
+        let head_only = UNetConfig { explore: explore.clone(), ..UNetConfig::unit_test() };
+        assert_eq!(LabelledSet::from_parts(vec![frame(semantic.clone())], &UNetConfig::unit_test(), false).shares.numel(), 0, "no head, no share labels");
+        let set = LabelledSet::from_parts(vec![frame(semantic.clone()), frame(Vec::new())], &head_only, false);
         assert_eq!(set.shares.size(), [2, 32, 32]);
         let at = |i: i64, x: i64, y: i64| set.shares.double_value(&[i, y, x]);
         assert_eq!(at(0, 5, 5), 0.5, "one of the cell's two pixels is ore");
@@ -536,7 +541,6 @@ mod tests {
         assert_eq!(set.shares.get(1).abs().sum(tch::Kind::Float).double_value(&[]), 0.0);
         assert_eq!(set.masks.numel(), 0, "no detector, no per-pixel labels");
         // With the detector, every pixel of the frame (the head's frame size) has its label.
-        let explore = Some(crate::unet::explore::ExploreHeadConfig::new(&AnnotatorConfig::default(), w, h));
         let cfg = UNetConfig { explore, detector: 4, ..UNetConfig::unit_test() };
         let set = LabelledSet::from_parts(vec![frame(semantic.clone()), frame(Vec::new())], &cfg, false);
         assert_eq!(set.masks.size(), [2, h as i64, w as i64]);

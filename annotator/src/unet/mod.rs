@@ -116,8 +116,9 @@ impl UNetConfig {
             stem_layers: c.unet_stem_layers as i64,
             pos: c.unet_pos as i64,
             explore: c.unet_explore.then(|| ExploreHeadConfig::new(c, cfg.world.render_width, cfg.world.render_height)),
-            detector: if c.unet_explore { c.unet_detector as i64 } else { 0 },
-            detector_gate: c.unet_explore && c.unet_detector > 0 && c.unet_detector_gate,
+            // The config refuses a detector without the head and a gate without a detector.
+            detector: c.unet_detector as i64,
+            detector_gate: c.unet_detector_gate,
             depths: c.unet_depths.iter().map(|&d| d as i64).collect(),
             heads: c.unet_heads.iter().map(|&d| d as i64).collect(),
             window: c.unet_window as i64,
@@ -261,14 +262,7 @@ impl UNet {
 
     /// The map before its sigmoid, [B, S, S] (training's peak loss reads it).
     pub fn forward_logits(&self, images: &Tensor, ids: &Tensor) -> Tensor {
-        self.forward_share(images, ids).1
-    }
-
-    /// With the exploration head, its input, the target share q [B, S, S] in (0, 1) (training's
-    /// share loss reads it), beside the map's logits.
-    pub fn forward_share(&self, images: &Tensor, ids: &Tensor) -> (Option<Tensor>, Tensor) {
-        let f = self.forward_all(images, ids);
-        (f.share, f.map)
+        self.forward_all(images, ids).map
     }
 
     /// The map's logits and what training's share loss reads.

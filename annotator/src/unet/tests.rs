@@ -49,14 +49,14 @@ fn the_share_logits_are_what_the_exploration_head_turns_into_the_map() {
     let cfg = UNetConfig { explore: explore.clone(), ..tiny() };
     let m = Model::new(&cfg, Device::Cpu);
     let x = super::normalize(&Tensor::randint(255, [2, 3, 32, 32], (Kind::Uint8, Device::Cpu)), Device::Cpu);
-    let (share, map) = tch::no_grad(|| m.net.forward_share(&x, &ids("Mine iron ore.", 2)));
-    let share = share.expect("the head's input");
+    let f = tch::no_grad(|| m.net.forward_all(&x, &ids("Mine iron ore.", 2)));
+    let (share, map) = (f.share.expect("the head's input"), f.map);
     let head = explore::ExploreHead::new(explore.as_ref().unwrap(), 32, Device::Cpu);
     let want = head.from_share(&share.view([2, -1])).view([2, 32, 32]);
     assert!(map.allclose(&want, 1e-5, 1e-5, false));
     // Without the head there is nothing to supervise.
     let plain = Model::new(&tiny(), Device::Cpu);
-    assert!(tch::no_grad(|| plain.net.forward_share(&x, &ids("Mine iron ore.", 2))).0.is_none());
+    assert!(tch::no_grad(|| plain.net.forward_all(&x, &ids("Mine iron ore.", 2))).share.is_none());
 }
 
 #[test]
