@@ -6,6 +6,7 @@
 //! workers. Round trips with 1 and 4 client threads (each an actor: one request in flight).
 //! ANN_SET holds extra config settings, whitespace-separated, to compare U-Net variants:
 //! `ANN_SET="annotator.unet_patch=2 annotator.unet_depths=[2,2,2,2]" cargo bench -p annotator`.
+//! ANN_PARTS picks the parts to run, comma-separated (default all): annotate, unet, service.
 
 use annotator::annotate::Annotator;
 use annotator::collect::collect_part;
@@ -41,6 +42,8 @@ fn main() {
         }
     };
     println!("libtorch threads: {threads:?}; frames {}×{}; settings {extra:?}", cfg.world.render_width, cfg.world.render_height);
+    let parts = std::env::var("ANN_PARTS").unwrap_or_else(|_| "annotate,unet,service".into());
+    let part = |name: &str| parts.split(',').any(|p| p.trim() == name);
 
     // 1. Annotation, semantic scorer, at render resolution.
     let samples = collect_part(&cfg, TaskKind::Log, Split::Train, 0, 40, || {}).unwrap();
@@ -50,7 +53,8 @@ fn main() {
     // which a real video-text model adds its forward passes to).
     let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/green_scorer.pt");
     let torchscript = AnnotatorConfig { scorer: "torchscript".into(), torchscript_path: fixture.into(), ..cfg.annotator.clone() };
-    for (scorer, base, frames) in [("semantic", &cfg.annotator, 200), ("torchscript fixture", &torchscript, 3)] {
+    let scorers = if part("annotate") { vec![("semantic", &cfg.annotator, 200), ("torchscript fixture", &torchscript, 3)] } else { vec![] };
+    for (scorer, base, frames) in scorers {
         let paper = base.paper_geometry();
         let refined = AnnotatorConfig { fine_top_k: 4, ..base.clone() };
         for (name, acfg) in [("default levels", base), ("paper 9×9", &paper), ("default levels, fine_top_k 4", &refined)] {
@@ -80,6 +84,9 @@ fn main() {
     if workers > 1 {
         cases.push((1, workers));
     }
+    if !part("unet") {
+        cases.clear();
+    }
     let mut model = Some(model);
     for (t, k) in cases {
         tch::set_num_threads(t);
@@ -104,6 +111,9 @@ fn main() {
 
     // 3. Service round trip, 1 and 4 clients, one request in flight each.
     // The service as users get it: the config's threads (1) and workers.
+    if !part("service") {
+        return;
+    }
     tch::set_num_threads(cfg.annotator.torch_threads as i32);
     let stop = Shutdown::manual();
     let (tx, rx) = std::sync::mpsc::channel();

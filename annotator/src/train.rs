@@ -282,7 +282,7 @@ pub fn peak_loss(logits: &Tensor, targets: &Tensor, from: f64) -> Tensor {
 /// Frames [B, 3, S, S] (u8) and annotations [B, S, S], each pair cropped to its own random square
 /// of (1 − u · `zoom`) of the side at a random place, mirrored with probability ½, and resized
 /// back (bilinear) by one sampling grid, so the annotation stays on what it marks. Frames come
-/// back as floats in [0, 255], which [`unet::normalize`] takes as it takes u8.
+/// back as floats in [0, 255], which the U-Net takes as it takes u8.
 pub fn augment(x: &Tensor, y: &Tensor, zoom: f64, rng: &mut rand::rngs::StdRng) -> (Tensor, Tensor) {
     use rand::Rng;
     let (b, _, h, w) = x.size4().expect("[B, 3, S, S]");
@@ -330,7 +330,7 @@ pub fn train_epoch(model: &Model, opt: &mut tch::nn::Optimizer, set: &LabelledSe
         }
         let ids = set.ids.index_select(0, &i).to_device(dev);
         let y = y.to_device(dev);
-        let out = model.net.forward_all(&unet::normalize(&x, dev), &ids);
+        let out = model.net.forward_all(&x, &ids);
         let logits = out.map;
         let mse = logits.sigmoid().mse_loss(&y, tch::Reduction::Mean);
         let mut loss = if a.train_peak_loss > 0.0 { &mse + peak_loss(&logits, &y, a.train_peak_from) * a.train_peak_loss } else { mse.shallow_clone() };

@@ -11,8 +11,11 @@
 //! U-Net's logits, broadcast from its map cell to the cell's pixels, add what the surroundings
 //! say; and q is the mean of the pixels' sigmoids over each map cell: the expected share of the
 //! cell the target fills, which is what the exploration head reads (the same cells as
-//! `eval::class_share`).
+//! `eval::class_share`). Options: the U-Net's logits as a gate instead of a sum, a context window
+//! of the neighbours' colours, a power of the probabilities before the cell means, the colours'
+//! bits (docs/annotator.md, sessions 25–26).
 
+use super::UNetConfig;
 use crate::text::TextFeatures;
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
@@ -20,21 +23,24 @@ use tch::{Device, Kind, Tensor};
 /// The gate starts open: sigmoid(0 + 4) ≈ 0.98 for a fresh U-Net's logits near 0.
 const GATE_OFFSET: f64 = 4.0;
 
-/// Bits kept of each colour channel: 32,768 colours, the lookup table's resolution above.
-const BITS: i64 = 5;
-
 #[derive(Debug)]
 pub struct Detector {
-    /// Learned features per quantised colour, [2^(3·BITS), C]: the lookup table, learned.
+    /// Learned features per quantised colour, [2^(3·bits), C]: the lookup table, learned.
     colours: Tensor,
-    /// The pooled instruction → the last layer's weights and bias, [C + 1].
+    /// The pooled instruction → the last layer's weights and bias, [C + 1], and with a context
+    /// window the context score's, [C + 1] more.
     text: nn::Linear,
     channels: i64,
+    /// Bits kept of each colour channel.
+    bits: i64,
+    /// Side of the context window, 0 = none.
+    context: i64,
+    /// Power of the pixels' probabilities in the cell means.
+    power: f64,
     /// The U-Net's logits gate the pixels' probabilities instead of adding to their logits.
     gate: bool,
-    /// Undoes [`super::normalize`]: frame = x·scale + shift, in 0..=255.
-    scale: Tensor,
-    shift: Tensor,
+    /// With a context window: 1 / the frame pixels inside it, per pixel [1, 1, H, W].
+    inv_count: Option<Tensor>,
     /// Map cell of each frame row [H] and column [W].
     cell_y: Tensor,
     cell_x: Tensor,
@@ -58,19 +64,24 @@ fn axis(full: i64, side: i64, device: Device) -> (Tensor, Tensor) {
 }
 
 impl Detector {
-    /// For frames of `frame` = [width, height] and maps of `side`².
-    pub fn new(p: nn::Path, channels: i64, gate: bool, text_dim: i64, frame: [usize; 2], side: i64) -> Self {
+    /// From `cfg`'s detector settings, for frames of `frame` = [width, height] and maps of `cfg.input`².
+    pub fn new(p: nn::Path, cfg: &UNetConfig, frame: [usize; 2]) -> Self {
+        let (channels, context, side) = (cfg.detector, cfg.detector_context, cfg.input);
         let device = p.device();
         let (cell_x, pool_x) = axis(frame[0] as i64, side, device);
         let (cell_y, pool_y) = axis(frame[1] as i64, side, device);
-        let stat = |v: [f64; 3]| Tensor::from_slice(&v).to_kind(Kind::Float).view([1, 3, 1, 1]).to_device(device) * 255.0;
         Self {
-            colours: p.var("colours", &[1 << (3 * BITS), channels], nn::Init::Randn { mean: 0.0, stdev: 0.1 }),
-            text: nn::linear(&p / "text", text_dim, channels + 1, Default::default()),
+            colours: p.var("colours", &[1 << (3 * cfg.detector_bits), channels], nn::Init::Randn { mean: 0.0, stdev: 0.1 }),
+            bits: cfg.detector_bits,
+            text: nn::linear(&p / "text", cfg.text_dim, (channels + 1) * if context > 0 { 2 } else { 1 }, Default::default()),
             channels,
-            gate,
-            scale: stat(super::STD),
-            shift: stat(super::MEAN),
+            context,
+            power: cfg.detector_power,
+            gate: cfg.detector_gate,
+            inv_count: (context > 0).then(|| {
+                let inside = |full: usize| Tensor::from_slice(&(0..full as i64).map(|i| ((i + context / 2).min(full as i64 - 1) - (i - context / 2).max(0) + 1) as f32).collect::<Vec<_>>());
+                (inside(frame[1]).view([1, 1, -1, 1]) * inside(frame[0]).view([1, 1, 1, -1])).reciprocal().to_device(device)
+            }),
             cell_y,
             cell_x,
             pool_y,
@@ -78,51 +89,103 @@ impl Detector {
         }
     }
 
-    /// `frames` [B, 3, H, W] normalised, `prior` the U-Net's logits [B, S, S], `offset` added to
-    /// every pixel's logit → (q [B, S, S] in (0, 1), every pixel's logit [B, H, W]).
-    pub fn forward(&self, frames: &Tensor, t: &TextFeatures, prior: &Tensor, offset: f64) -> (Tensor, Tensor) {
+    /// `frames` [B, 3, H, W] in 0..=255, `prior` the U-Net's logits [B, S, S], `offset` added to
+    /// every pixel's logit → (q [B, S, S] in (0, 1), with `pixels` every pixel's logit [B, H, W]
+    /// for the training loss).
+    pub fn forward(&self, frames: &Tensor, t: &TextFeatures, prior: &Tensor, offset: f64, pixels: bool) -> (Tensor, Option<Tensor>) {
         let (b, _, h, w) = frames.size4().expect("[B, 3, H, W]");
         let c = self.channels;
-        // The frame's own 0..=255 levels, quantised: a colour index per pixel.
-        let levels = (frames * &self.scale + &self.shift).round().clamp(0.0, 255.0).to_kind(Kind::Int64).bitwise_right_shift_tensor_scalar(8 - BITS);
-        let (r, g, bl) = (levels.select(1, 0), levels.select(1, 1), levels.select(1, 2));
-        let index = (r.bitwise_left_shift_tensor_scalar(2 * BITS) + g.bitwise_left_shift_tensor_scalar(BITS) + bl).view([b, h * w]);
+        // A colour index per pixel from the frame's own levels, in integers (no rounding); up to
+        // 15 bits fit an i16, which is 6× faster here than computing in i64.
+        let kind = if self.bits <= 5 { Kind::Int16 } else { Kind::Int };
+        let levels = frames.to_kind(Kind::Uint8).bitwise_right_shift_tensor_scalar(8 - self.bits).to_kind(kind);
+        let channel = |k: i64, shift: i64| levels.select(1, k) * (1 << shift);
+        let index = (channel(0, 2 * self.bits) + channel(1, self.bits) + levels.select(1, 2)).to_kind(Kind::Int64).view([b, h * w]);
         // A pixel's score depends on its colour and the instruction only, so it is scored once
-        // per colour and frame ([B, 32,768]) and looked up per pixel: 1.5–1.7× the maps/s of
-        // scoring every pixel's features, the same maps.
-        let wb = self.text.forward(&t.pooled);
-        let table = wb.narrow(1, 0, c).matmul(&self.colours.gelu("none").tr()) + wb.narrow(1, c, 1);
-        let score = table.gather(1, &index, false).view([b, h, w]);
-        let prior = prior.index_select(1, &self.cell_y).index_select(2, &self.cell_x);
-        let logits = if self.gate {
+        // per colour and instruction ([U, 2^(3·bits)] for the batch's U distinct instructions)
+        // and looked up per pixel: 1.5–1.7× the maps/s of scoring every pixel's features, the
+        // same maps. A batch holds a few tasks, so one table per instruction, not per frame.
+        let (distinct, which) = distinct_rows(&t.pooled);
+        let wb = self.text.forward(&t.pooled.index_select(0, &distinct));
+        let features = self.colours.gelu("none").tr();
+        let colours = features.size()[1];
+        let index = (index + which.to_device(frames.device()).view([b, 1]) * colours).view([-1]);
+        let lookup = |at: i64| (wb.narrow(1, at, c).matmul(&features) + wb.narrow(1, at + c, 1)).view([-1]).gather(0, &index, false).view([b, 1, h, w]);
+        let mut score = lookup(0);
+        if let Some(inv_count) = &self.inv_count {
+            score += box_sum(&lookup(c + 1), self.context) * inv_count;
+        }
+        let own = score.view([b, h, w]) + offset;
+        let power = |p: Tensor| if self.power == 1.0 { p } else { p.pow_tensor_scalar(self.power) };
+        let pool = |p: &Tensor| self.pool_y.matmul(p).matmul(&self.pool_x);
+        let cells = |m: &Tensor| m.index_select(1, &self.cell_y).index_select(2, &self.cell_x);
+        if self.gate {
             // The surroundings may only lower a pixel's probability: a cell-wide raise lifts the
             // stone around an ore block, and the head's windows add that up like a small target.
-            let p = (score + offset).sigmoid() * (prior + GATE_OFFSET).sigmoid();
-            p.clamp(1e-6, 1.0 - 1e-6).logit(None)
+            // The gate is one factor per cell, so it multiplies the cell's mean.
+            let gate = (prior + GATE_OFFSET).sigmoid();
+            let sure = own.sigmoid();
+            let q = pool(&power(sure.shallow_clone())) * power(gate.shallow_clone());
+            (q, pixels.then(|| (sure * cells(&gate)).clamp(1e-6, 1.0 - 1e-6).logit(None)))
         } else {
-            score + prior + offset
-        };
-        let q = self.pool_y.matmul(&logits.sigmoid()).matmul(&self.pool_x);
-        (q, logits)
+            let logits = own + cells(prior);
+            (pool(&power(logits.sigmoid())), pixels.then_some(logits))
+        }
     }
+}
+
+/// The first row of each distinct row of `x` [B, D] ([U]), and the distinct row of each row ([B]).
+fn distinct_rows(x: &Tensor) -> (Tensor, Tensor) {
+    let (b, d) = x.size2().expect("[B, D]");
+    let values = Vec::<f32>::try_from(x.detach().to_device(tch::Device::Cpu).contiguous().view([-1])).expect("f32 rows");
+    let (mut distinct, mut which) = (Vec::<i64>::new(), Vec::with_capacity(b as usize));
+    for r in 0..b as usize {
+        let row = |k: usize| &values[k * d as usize..(k + 1) * d as usize];
+        let u = distinct.iter().position(|&k| row(k as usize).iter().zip(row(r)).all(|(a, b)| a.to_bits() == b.to_bits()));
+        which.push(u.unwrap_or_else(|| {
+            distinct.push(r as i64);
+            distinct.len() - 1
+        }) as i64);
+    }
+    (Tensor::from_slice(&distinct).to_device(x.device()), Tensor::from_slice(&which))
+}
+
+/// The sum over the k×k window around each pixel of `x` [B, 1, H, W], zero outside the frame:
+/// k shifted adds a pass, which is 4× faster here than libtorch's one-channel average pool.
+fn box_sum(x: &Tensor, k: i64) -> Tensor {
+    let (_, _, h, w) = x.size4().expect("[B, 1, H, W]");
+    let r = k / 2;
+    let padded = x.constant_pad_nd([r, r, r, r]);
+    let rows = (1..k).fold(padded.narrow(2, 0, h), |s, i| s + padded.narrow(2, i, h));
+    (1..k).fold(rows.narrow(3, 0, w), |s, j| s + rows.narrow(3, j, w))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// `other` with `d`'s weights (one VarStore's draws are shared by the tests running beside it,
+    /// so a seed cannot make two detectors the same).
+    fn weights_of(d: &Detector, other: Detector) -> Detector {
+        Detector { colours: d.colours.shallow_clone(), text: nn::Linear { ws: d.text.ws.shallow_clone(), bs: d.text.bs.as_ref().map(|b| b.shallow_clone()) }, ..other }
+    }
+
+    /// 8 channels, 16-wide text, 8×8 maps, the context window given.
+    fn cfg(context: i64) -> UNetConfig {
+        UNetConfig { input: 8, detector: 8, detector_context: context, ..UNetConfig::unit_test() }
+    }
+
     #[test]
     fn the_gate_lowers_a_pixel_but_never_raises_it_above_its_colours_own_probability() {
         tch::manual_seed(5);
         let vs = nn::VarStore::new(Device::Cpu);
-        let add = Detector::new(vs.root() / "d", 8, false, 16, [40, 20], 8);
+        let add = Detector::new(vs.root() / "d", &cfg(0), [40, 20]);
         // The same weights, gated.
-        let gate = Detector { gate: true, ..Detector::new(vs.root() / "d", 8, false, 16, [40, 20], 8) };
-        let gate = Detector { colours: add.colours.shallow_clone(), text: nn::Linear { ws: add.text.ws.shallow_clone(), bs: add.text.bs.as_ref().map(|b| b.shallow_clone()) }, ..gate };
-        let frames = Tensor::randn([2, 3, 20, 40], (Kind::Float, Device::Cpu));
+        let gate = weights_of(&add, Detector { gate: true, ..Detector::new(vs.root() / "e", &cfg(0), [40, 20]) });
+        let frames = Tensor::randint(256, [2, 3, 20, 40], (Kind::Uint8, Device::Cpu));
         let t = TextFeatures { tokens: Tensor::zeros([2, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([2, 1], (Kind::Float, Device::Cpu)), pooled: Tensor::randn([2, 16], (Kind::Float, Device::Cpu)) };
         let prior = |v: f64| Tensor::full([2, 8, 8], v, (Kind::Float, Device::Cpu));
-        let p = |d: &Detector, v: f64| d.forward(&frames, &t, &prior(v), -2.0).1.sigmoid();
+        let p = |d: &Detector, v: f64| d.forward(&frames, &t, &prior(v), -2.0, true).1.unwrap().sigmoid();
         // The colour's own probability: the additive detector with a neutral prior.
         let own = p(&add, 0.0);
         assert!(p(&gate, 30.0).allclose(&own, 1e-5, 1e-5, false), "an open gate leaves the colour's probability");
@@ -131,6 +194,93 @@ mod tests {
             assert!(excess < 1e-5, "prior {v}: raised by {excess}");
         }
         assert!((p(&add, 10.0) - &own).max().double_value(&[]) > 0.1, "the additive prior does raise pixels");
+    }
+
+    #[test]
+    fn the_context_window_reads_the_neighbours_within_it_and_no_further() {
+        tch::manual_seed(6);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let d = Detector::new(vs.root() / "d", &cfg(5), [40, 20]);
+        let t = TextFeatures { tokens: Tensor::zeros([1, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([1, 1], (Kind::Float, Device::Cpu)), pooled: Tensor::randn([1, 16], (Kind::Float, Device::Cpu)) };
+        let prior = Tensor::zeros([1, 8, 8], (Kind::Float, Device::Cpu));
+        let frames = Tensor::randint(256, [1, 3, 20, 40], (Kind::Uint8, Device::Cpu));
+        let logit = |f: &Tensor| d.forward(f, &t, &prior, 0.0, true).1.unwrap().get(0).get(10).get(20).double_value(&[]);
+        let base = logit(&frames);
+        // Another colour two pixels away (inside the 5×5 window) moves the pixel's logit; three
+        // pixels away it does not.
+        let recolour = |y: i64, x: i64| {
+            let f = frames.copy();
+            let _ = f.get(0).narrow(1, y, 1).narrow(2, x, 1).fill_(0);
+            logit(&f)
+        };
+        assert!((recolour(12, 22) - base).abs() > 1e-4, "a neighbour in the window counts");
+        assert_eq!(recolour(13, 20), base, "a pixel outside the window does not");
+        assert_eq!(recolour(10, 23), base, "a pixel outside the window does not");
+    }
+
+    #[test]
+    fn the_context_mean_is_libtorchs_average_pool_over_the_pixels_inside_the_frame() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        for k in [1, 3, 5] {
+            let d = Detector::new(vs.root() / format!("d{k}"), &cfg(k), [40, 20]);
+            let x = Tensor::randn([2, 1, 20, 40], (Kind::Float, Device::Cpu));
+            let want = x.avg_pool2d([k, k], [1, 1], [k / 2, k / 2], false, false, None::<i64>);
+            let got = box_sum(&x, k) * d.inv_count.as_ref().unwrap();
+            assert!(got.allclose(&want, 1e-5, 1e-6, false), "k = {k}");
+        }
+    }
+
+    #[test]
+    fn a_pixels_score_reads_the_top_bits_of_each_channel() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let t = TextFeatures { tokens: Tensor::zeros([1, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([1, 1], (Kind::Float, Device::Cpu)), pooled: Tensor::randn([1, 16], (Kind::Float, Device::Cpu)) };
+        let prior = Tensor::zeros([1, 8, 8], (Kind::Float, Device::Cpu));
+        let frames = Tensor::randint(256, [1, 3, 20, 40], (Kind::Uint8, Device::Cpu));
+        for bits in [4, 5, 6] {
+            let d = Detector::new(vs.root() / format!("b{bits}"), &UNetConfig { detector_bits: bits, ..cfg(0) }, [40, 20]);
+            let logits = |f: &Tensor| d.forward(f, &t, &prior, 0.0, true).1.unwrap();
+            let dropped = 1i64 << (8 - bits);
+            assert!(logits(&frames.bitwise_or(dropped - 1)).equal(&logits(&frames)), "{bits} bits: the low bits do not count");
+            let moved = logits(&frames.bitwise_xor(dropped)).ne_tensor(&logits(&frames)).to_kind(Kind::Float).mean(Kind::Float).double_value(&[]);
+            assert!(moved > 0.99, "{bits} bits: the lowest kept bit counts: {moved}");
+        }
+    }
+
+    #[test]
+    fn the_power_applies_to_each_pixels_probability_before_the_cell_means() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let frames = Tensor::randint(256, [2, 3, 20, 40], (Kind::Uint8, Device::Cpu));
+        let t = TextFeatures { tokens: Tensor::zeros([2, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([2, 1], (Kind::Float, Device::Cpu)), pooled: Tensor::randn([2, 16], (Kind::Float, Device::Cpu)) };
+        let prior = Tensor::randn([2, 8, 8], (Kind::Float, Device::Cpu));
+        for gate in [false, true] {
+            let one = Detector::new(vs.root() / format!("d{gate}"), &UNetConfig { detector_gate: gate, ..cfg(0) }, [40, 20]);
+            let two = weights_of(&one, Detector { power: 2.0, ..Detector::new(vs.root() / format!("e{gate}"), &UNetConfig { detector_gate: gate, ..cfg(0) }, [40, 20]) });
+            let logits = one.forward(&frames, &t, &prior, 2.0, true).1.unwrap();
+            let (q, same) = two.forward(&frames, &t, &prior, 2.0, true);
+            assert!(same.unwrap().allclose(&logits, 1e-6, 1e-6, false), "gate {gate}: the pixels' logits do not depend on the power");
+            // The gated q takes the gate as one factor per cell: the same as gating each pixel.
+            let want = one.pool_y.matmul(&logits.sigmoid().square()).matmul(&one.pool_x);
+            assert!(q.allclose(&want, 1e-5, 1e-6, false), "gate {gate}");
+        }
+    }
+
+    #[test]
+    fn a_frames_pixels_do_not_depend_on_the_other_frames_and_instructions_of_its_batch() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let d = Detector::new(vs.root() / "d", &UNetConfig { detector_gate: true, detector_power: 2.0, ..cfg(3) }, [40, 20]);
+        let (a, b) = (Tensor::randn([1, 16], (Kind::Float, Device::Cpu)), Tensor::randn([1, 16], (Kind::Float, Device::Cpu)));
+        let pooled = Tensor::cat(&[&a, &b, &a, &a], 0);
+        let (distinct, which) = distinct_rows(&pooled);
+        assert_eq!((Vec::<i64>::try_from(&distinct).unwrap(), Vec::<i64>::try_from(&which).unwrap()), (vec![0, 1], vec![0, 1, 0, 0]));
+        let text = |p: &Tensor| TextFeatures { tokens: Tensor::zeros([p.size()[0], 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([p.size()[0], 1], (Kind::Float, Device::Cpu)), pooled: p.shallow_clone() };
+        let frames = Tensor::randint(256, [4, 3, 20, 40], (Kind::Uint8, Device::Cpu));
+        let prior = Tensor::randn([4, 8, 8], (Kind::Float, Device::Cpu));
+        let (q, logits) = d.forward(&frames, &text(&pooled), &prior, -1.0, true);
+        for k in 0..4 {
+            let (qk, lk) = d.forward(&frames.narrow(0, k, 1), &text(&pooled.narrow(0, k, 1)), &prior.narrow(0, k, 1), -1.0, true);
+            assert!(qk.allclose(&q.narrow(0, k, 1), 1e-5, 1e-6, false), "frame {k}: q");
+            assert!(lk.unwrap().allclose(&logits.as_ref().unwrap().narrow(0, k, 1), 1e-5, 1e-6, false), "frame {k}: logits");
+        }
     }
 
     #[test]

@@ -23,6 +23,14 @@ fn one() -> i64 {
     1
 }
 
+fn five() -> i64 {
+    5
+}
+
+fn one_f64() -> f64 {
+    1.0
+}
+
 /// MineCLIP's image statistics, which the reference normalises the U-Net's input with.
 pub const MEAN: [f64; 3] = [0.3331, 0.3245, 0.3051];
 pub const STD: [f64; 3] = [0.2439, 0.2493, 0.2873];
@@ -62,6 +70,17 @@ pub struct UNetConfig {
     /// before it add).
     #[serde(default)]
     pub detector_gate: bool,
+    /// Side of the detector's context window of frame pixels, 0 = none (checkpoints from before
+    /// it have none).
+    #[serde(default)]
+    pub detector_context: i64,
+    /// Power of the detector's pixel probabilities before the cell means (checkpoints from
+    /// before it have 1).
+    #[serde(default = "one_f64")]
+    pub detector_power: f64,
+    /// Bits kept of each colour channel by the detector (checkpoints from before it have 5).
+    #[serde(default = "five")]
+    pub detector_bits: i64,
     pub depths: Vec<i64>,
     pub heads: Vec<i64>,
     pub window: i64,
@@ -100,7 +119,7 @@ impl UNetConfig {
     /// A one-stage network on 32×32 maps for unit tests, smaller than any preset.
     #[cfg(test)]
     pub(crate) fn unit_test() -> Self {
-        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, stem_layers: 1, pos: 0, smooth: 0.0, explore: None, detector: 0, detector_gate: false, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
+        Self { input: 32, patch: 4, embed: 16, pixel: 0, stem: 0, stem_layers: 1, pos: 0, smooth: 0.0, explore: None, detector: 0, detector_gate: false, detector_context: 0, detector_power: 1.0, detector_bits: 5, depths: vec![1], heads: vec![1], window: 4, text_dim: 16, max_tokens: 8 }
     }
 
     /// The annotator's network; the exploration head's windows lie on the world's render size.
@@ -119,6 +138,9 @@ impl UNetConfig {
             // The config refuses a detector without the head and a gate without a detector.
             detector: c.unet_detector as i64,
             detector_gate: c.unet_detector_gate,
+            detector_context: c.unet_detector_context as i64,
+            detector_power: c.unet_detector_power,
+            detector_bits: c.unet_detector_bits as i64,
             depths: c.unet_depths.iter().map(|&d| d as i64).collect(),
             heads: c.unet_heads.iter().map(|&d| d as i64).collect(),
             window: c.unet_window as i64,
@@ -244,7 +266,7 @@ impl UNet {
             smooth: Smooth::new(cfg.smooth, p.device()),
             explore: cfg.explore.as_ref().map(|e| ExploreHead::new(e, cfg.input, p.device())),
             detector: match &cfg.explore {
-                Some(e) if cfg.detector > 0 => Some(Detector::new(p / "detector", cfg.detector, cfg.detector_gate, cfg.text_dim, e.frame, cfg.input)),
+                Some(e) if cfg.detector > 0 => Some(Detector::new(p / "detector", cfg, e.frame)),
                 _ => None,
             },
         }
@@ -254,29 +276,40 @@ impl UNet {
         self.text.forward(ids)
     }
 
-    /// `images`: [B, 3, H, W] from [`normalize`], (H, W) = [`UNetConfig::image_size`]; `ids`: [B, T] from [`crate::text::tokenize`].
+    /// `frames`: [B, 3, H, W] in 0..=255 (u8, or floats from [`crate::train::augment`]), (H, W) =
+    /// [`UNetConfig::image_size`]; `ids`: [B, T] from [`crate::text::tokenize`].
     /// Returns the map [B, S, S] in (0, 1).
-    pub fn forward(&self, images: &Tensor, ids: &Tensor) -> Tensor {
-        self.forward_logits(images, ids).sigmoid()
+    pub fn forward(&self, frames: &Tensor, ids: &Tensor) -> Tensor {
+        self.forward_logits(frames, ids).sigmoid()
     }
 
-    /// The map before its sigmoid, [B, S, S] (training's peak loss reads it).
-    pub fn forward_logits(&self, images: &Tensor, ids: &Tensor) -> Tensor {
-        self.forward_all(images, ids).map
+    /// The map before its sigmoid, [B, S, S].
+    pub fn forward_logits(&self, frames: &Tensor, ids: &Tensor) -> Tensor {
+        self.run(frames, ids, false).map
     }
 
     /// The map's logits and what training's share loss reads.
-    pub fn forward_all(&self, images: &Tensor, ids: &Tensor) -> Forward {
-        let t = self.encode_text(ids);
+    pub fn forward_all(&self, frames: &Tensor, ids: &Tensor) -> Forward {
+        self.run(frames, ids, true)
+    }
+
+    /// With `pixels`, the detector's pixel logits too (a logit of every frame pixel, which only
+    /// the training loss reads).
+    fn run(&self, frames: &Tensor, ids: &Tensor, pixels: bool) -> Forward {
+        let device = self.head.ws.device();
+        let t = self.encode_text(&ids.to_device(device));
+        let frames = frames.to_device(device);
+        // With the detector the frame is resized to the square as the service resizes it
+        // without one (in u8), so the U-Net sees the same input either way.
         let square = match &self.detector {
-            Some(_) => resize(images, self.cfg.image_side(), self.cfg.image_side()),
-            None => images.shallow_clone(),
+            Some(_) => normalize(&resize(&frames, self.cfg.image_side(), self.cfg.image_side()), device),
+            None => normalize(&frames, device),
         };
         let logits = self.trunk_logits(&square, &t);
         match (&self.explore, &self.detector) {
             (Some(e), Some(d)) => {
-                let (q, pixels) = d.forward(images, &t, &logits, Q_OFFSET);
-                Forward { map: e.map_logits(&q), share: Some(q), pixels: Some(pixels) }
+                let (q, pixels) = d.forward(&frames, &t, &logits, Q_OFFSET, pixels);
+                Forward { map: e.map_logits(&q), share: Some(q), pixels }
             }
             (Some(e), None) => {
                 let q = e.share(&logits);
@@ -358,8 +391,8 @@ pub fn resize(x: &Tensor, h: i64, w: i64) -> Tensor {
     x.internal_upsample_bilinear2d_aa([h, w], false, None, None)
 }
 
-/// [B, 3, S, S] u8 → the network's normalised float input.
-pub fn normalize(x: &Tensor, device: Device) -> Tensor {
+/// [B, 3, S, S] in 0..=255 → the network's normalised float input.
+fn normalize(x: &Tensor, device: Device) -> Tensor {
     let mean = Tensor::from_slice(&MEAN).to_kind(Kind::Float).view([1, 3, 1, 1]).to_device(device);
     let std = Tensor::from_slice(&STD).to_kind(Kind::Float).view([1, 3, 1, 1]).to_device(device);
     (x.to_device(device).to_kind(Kind::Float) / 255.0 - mean) / std
@@ -380,7 +413,7 @@ impl Model {
 
     /// Maps [B, S, S] for u8 inputs [B, 3, S, S] and token ids [B, T], without gradients.
     pub fn predict(&self, images_u8: &Tensor, ids: &Tensor) -> Tensor {
-        tch::no_grad(|| self.net.forward(&normalize(images_u8, self.vs.device()), &ids.to_device(self.vs.device())))
+        tch::no_grad(|| self.net.forward(images_u8, ids))
     }
 }
 

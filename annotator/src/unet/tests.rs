@@ -48,7 +48,7 @@ fn the_share_logits_are_what_the_exploration_head_turns_into_the_map() {
     let explore = Some(explore::ExploreHeadConfig::new(&common::config::AnnotatorConfig::default(), 128, 80));
     let cfg = UNetConfig { explore: explore.clone(), ..tiny() };
     let m = Model::new(&cfg, Device::Cpu);
-    let x = super::normalize(&Tensor::randint(255, [2, 3, 32, 32], (Kind::Uint8, Device::Cpu)), Device::Cpu);
+    let x = Tensor::randint(255, [2, 3, 32, 32], (Kind::Uint8, Device::Cpu));
     let f = tch::no_grad(|| m.net.forward_all(&x, &ids("Mine iron ore.", 2)));
     let (share, map) = (f.share.expect("the head's input"), f.map);
     let head = explore::ExploreHead::new(explore.as_ref().unwrap(), 32, Device::Cpu);
@@ -68,7 +68,7 @@ fn the_detector_reads_every_frame_pixel_and_its_cell_means_are_the_heads_input()
     let m = Model::new(&cfg, Device::Cpu);
     let x = Tensor::randint(255, [2, 3, 80, 128], (Kind::Uint8, Device::Cpu));
     assert_eq!(m.predict(&x, &ids("Mine iron ore.", 2)).size(), [2, 32, 32]);
-    let f = tch::no_grad(|| m.net.forward_all(&super::normalize(&x, Device::Cpu), &ids("Mine iron ore.", 2)));
+    let f = tch::no_grad(|| m.net.forward_all(&x, &ids("Mine iron ore.", 2)));
     let (q, pixels) = (f.share.unwrap(), f.pixels.unwrap());
     assert_eq!(pixels.size(), [2, 80, 128]);
     // 80 rows onto 32 cells: 2 or 3 rows each (y·32/80); 128 columns: 4 each.

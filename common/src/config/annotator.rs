@@ -134,6 +134,22 @@ pub struct AnnotatorConfig {
     /// Left out of the config file while false.
     #[serde(default, skip_serializing_if = "is_false")]
     pub unet_detector_gate: bool,
+    /// With the detector: the side k (odd) of a window of frame pixels around each pixel whose
+    /// colours add a second learned score, averaged, to its logit: an ore spot's stone around it
+    /// against the dirt around a dirt pixel of the same tint. 0 = none. Left out of the config
+    /// file while 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub unet_detector_context: usize,
+    /// With the detector: each pixel's probability is raised to this power before the cell means,
+    /// so that the faint probabilities spread over a cliff's stone add less to the windows (whose
+    /// fill^0.5 lifts small fills) than the sure ones of an ore block. Left out of the config file
+    /// while 1.
+    #[serde(default = "one_f64", skip_serializing_if = "is_one_f64")]
+    pub unet_detector_power: f64,
+    /// With the detector: bits kept of each colour channel, 4 to 6 (a table of 2^(3·bits)
+    /// colours). Left out of the config file while 5.
+    #[serde(default = "five", skip_serializing_if = "is_five")]
+    pub unet_detector_bits: usize,
     /// Swin blocks per encoder stage; the last stage is the bottleneck. Decoder mirrors them.
     pub unet_depths: Vec<usize>,
     /// Attention heads per stage.
@@ -230,6 +246,9 @@ impl Default for AnnotatorConfig {
             unet_explore: false,
             unet_detector: 0,
             unet_detector_gate: false,
+            unet_detector_context: 0,
+            unet_detector_power: 1.0,
+            unet_detector_bits: 5,
             unet_stem: 0,
             unet_stem_layers: 1,
             unet_pos: 0,
@@ -371,6 +390,15 @@ impl AnnotatorConfig {
         if self.unet_detector_gate && self.unet_detector == 0 {
             return bad("unet_detector_gate", "true".into(), "false unless annotator.unet_detector > 0 (it gates the detector's pixels)");
         }
+        if self.unet_detector_context > 0 && (self.unet_detector == 0 || self.unet_detector_context % 2 == 0 || self.unet_detector_context > 31) {
+            return bad("unet_detector_context", self.unet_detector_context.to_string(), "0 (none), or an odd window side from 1 to 31 with annotator.unet_detector > 0");
+        }
+        if !(1.0..=4.0).contains(&self.unet_detector_power) || (self.unet_detector_power != 1.0 && self.unet_detector == 0) {
+            return bad("unet_detector_power", self.unet_detector_power.to_string(), "in [1, 4], and 1 unless annotator.unet_detector > 0");
+        }
+        if !(4..=6).contains(&self.unet_detector_bits) {
+            return bad("unet_detector_bits", self.unet_detector_bits.to_string(), "4 to 6 bits a colour channel");
+        }
         if self.train_share_loss > 0.0 && !self.unet_explore {
             return bad("train_share_loss", self.train_share_loss.to_string(), "0 unless annotator.unet_explore = true (it is a loss on the exploration head's input)");
         }
@@ -415,6 +443,22 @@ fn one() -> usize {
 
 fn is_one(n: &usize) -> bool {
     *n == 1
+}
+
+fn five() -> usize {
+    5
+}
+
+fn is_five(n: &usize) -> bool {
+    *n == 5
+}
+
+fn one_f64() -> f64 {
+    1.0
+}
+
+fn is_one_f64(x: &f64) -> bool {
+    *x == 1.0
 }
 
 fn is_zero_f64(x: &f64) -> bool {

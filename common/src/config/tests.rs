@@ -80,6 +80,27 @@ fn impossible_values_are_refused() {
     Config::load(None, None, &explore("annotator.unet_detector=16")).unwrap();
     let e = Config::load(None, None, &explore("annotator.unet_detector_gate=true")).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_detector_gate = true") && e.contains("unet_detector > 0"), "{e}");
+    for k in ["4", "33"] {
+        let e = Config::load(None, None, &explore(&format!("annotator.unet_detector_context={k}"))).unwrap_err().to_string();
+        assert!(e.contains(&format!("annotator.unet_detector_context = {k}")) && e.contains("odd"), "{e}");
+    }
+    let e = Config::load(None, None, &explore("annotator.unet_detector_context=5")).unwrap_err().to_string();
+    assert!(e.contains("unet_detector > 0"), "{e}");
+    for v in ["0.5", "5", "nan"] {
+        let mut pw = explore("annotator.unet_detector=16");
+        pw.push(format!("annotator.unet_detector_power={v}"));
+        let e = Config::load(None, None, &pw).unwrap_err().to_string();
+        assert!(e.contains("annotator.unet_detector_power") && e.contains("[1, 4]"), "{e}");
+    }
+    let e = Config::load(None, None, &explore("annotator.unet_detector_power=2")).unwrap_err().to_string();
+    assert!(e.contains("unet_detector > 0"), "{e}");
+    for v in ["3", "7"] {
+        let e = Config::load(None, None, &[format!("annotator.unet_detector_bits={v}")]).unwrap_err().to_string();
+        assert!(e.contains(&format!("annotator.unet_detector_bits = {v}")) && e.contains("4 to 6"), "{e}");
+    }
+    let mut ctx = explore("annotator.unet_detector=16");
+    ctx.push("annotator.unet_detector_context=5".into());
+    Config::load(None, None, &ctx).unwrap();
     let e = Config::load(None, None, &["annotator.unet_stem_layers=0".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_stem_layers = 0") && e.contains("1 to 3"), "{e}");
     let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
@@ -115,7 +136,7 @@ fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
     assert_ne!(fp(&explore), fp(&[explore[0], explore[1], "annotator.train_share_loss=1"]), "train_share_loss must change the hash");
     // Left out of the TOML at their defaults, so that adding the keys kept every earlier hash.
     let toml = Config::load(Some("cpu"), None, &[]).unwrap().to_toml();
-    for key in ["fine_top_k", "unet_explore", "train_share_loss", "unet_detector", "unet_detector_gate", "unet_stem_layers"] {
+    for key in ["fine_top_k", "unet_explore", "train_share_loss", "unet_detector", "unet_detector_gate", "unet_detector_context", "unet_detector_power", "unet_detector_bits", "unet_stem_layers"] {
         assert!(!toml.contains(key), "{key} in {toml}");
     }
     for same in ["annotator.serve_workers=1", "annotator.torch_threads=2", "annotator.strip_frames=2", "actor.count=4", "model.deter=128"] {
