@@ -15,6 +15,7 @@
 //! of the neighbours' colours, a power of the probabilities before the cell means, the colours'
 //! bits (docs/annotator.md, sessions 25–26).
 
+use super::detector_cpu::{self, Pass};
 use super::UNetConfig;
 use crate::text::TextFeatures;
 use tch::nn::{self, Module};
@@ -47,6 +48,17 @@ pub struct Detector {
     /// Means over each cell: [S, H] and [W, S].
     pool_y: Tensor,
     pool_x: Tensor,
+    /// The same for the inference pass on the CPU: the cells of the rows and columns, the
+    /// pixels of each cell [S, S], and `inv_count`'s values.
+    cpu: CpuCells,
+}
+
+#[derive(Debug)]
+struct CpuCells {
+    cell_y: Vec<usize>,
+    cell_x: Vec<usize>,
+    pixels: Vec<f32>,
+    inv_count: Vec<f32>,
 }
 
 /// Cell of each of `full` frame pixels on an axis of `side` cells, and the [side, full] mean over them.
@@ -70,6 +82,19 @@ impl Detector {
         let device = p.device();
         let (cell_x, pool_x) = axis(frame[0] as i64, side, device);
         let (cell_y, pool_y) = axis(frame[1] as i64, side, device);
+        let cells = |t: &Tensor| Vec::<i64>::try_from(t.to_device(Device::Cpu)).expect("i64 cells").into_iter().map(|c| c as usize).collect::<Vec<_>>();
+        let (ys, xs) = (cells(&cell_y), cells(&cell_x));
+        let mut pixels = vec![0f32; (side * side) as usize];
+        for &y in &ys {
+            for &x in &xs {
+                pixels[y * side as usize + x] += 1.0;
+            }
+        }
+        let inv_count = (context > 0).then(|| {
+            let inside = |full: usize| Tensor::from_slice(&(0..full as i64).map(|i| ((i + context / 2).min(full as i64 - 1) - (i - context / 2).max(0) + 1) as f32).collect::<Vec<_>>());
+            (inside(frame[1]).view([1, 1, -1, 1]) * inside(frame[0]).view([1, 1, 1, -1])).reciprocal()
+        });
+        let cpu = CpuCells { cell_y: ys, cell_x: xs, pixels, inv_count: inv_count.as_ref().map(|t| Vec::<f32>::try_from(t.view([-1])).expect("f32 counts")).unwrap_or_default() };
         Self {
             colours: p.var("colours", &[1 << (3 * cfg.detector_bits), channels], nn::Init::Randn { mean: 0.0, stdev: 0.1 }),
             bits: cfg.detector_bits,
@@ -78,14 +103,12 @@ impl Detector {
             context,
             power: cfg.detector_power,
             gate: cfg.detector_gate,
-            inv_count: (context > 0).then(|| {
-                let inside = |full: usize| Tensor::from_slice(&(0..full as i64).map(|i| ((i + context / 2).min(full as i64 - 1) - (i - context / 2).max(0) + 1) as f32).collect::<Vec<_>>());
-                (inside(frame[1]).view([1, 1, -1, 1]) * inside(frame[0]).view([1, 1, 1, -1])).reciprocal().to_device(device)
-            }),
+            inv_count: inv_count.map(|t| t.to_device(device)),
             cell_y,
             cell_x,
             pool_y,
             pool_x: pool_x.tr().contiguous(),
+            cpu,
         }
     }
 
@@ -95,12 +118,6 @@ impl Detector {
     pub fn forward(&self, frames: &Tensor, t: &TextFeatures, prior: &Tensor, offset: f64, pixels: bool) -> (Tensor, Option<Tensor>) {
         let (b, _, h, w) = frames.size4().expect("[B, 3, H, W]");
         let c = self.channels;
-        // A colour index per pixel from the frame's own levels, in integers (no rounding); up to
-        // 15 bits fit an i16, which is 6× faster here than computing in i64.
-        let kind = if self.bits <= 5 { Kind::Int16 } else { Kind::Int };
-        let levels = frames.to_kind(Kind::Uint8).bitwise_right_shift_tensor_scalar(8 - self.bits).to_kind(kind);
-        let channel = |k: i64, shift: i64| levels.select(1, k) * (1 << shift);
-        let index = (channel(0, 2 * self.bits) + channel(1, self.bits) + levels.select(1, 2)).to_kind(Kind::Int64).view([b, h * w]);
         // A pixel's score depends on its colour and the instruction only, so it is scored once
         // per colour and instruction ([U, 2^(3·bits)] for the batch's U distinct instructions)
         // and looked up per pixel: 1.5–1.7× the maps/s of scoring every pixel's features, the
@@ -109,8 +126,18 @@ impl Detector {
         let wb = self.text.forward(&t.pooled.index_select(0, &distinct));
         let features = self.colours.gelu("none").tr();
         let colours = features.size()[1];
+        let table = |at: i64| wb.narrow(1, at, c).matmul(&features) + wb.narrow(1, at + c, 1);
+        if !pixels && frames.device() == Device::Cpu && frames.kind() == Kind::Uint8 {
+            return (self.cpu_q(frames, &table, &which, prior, offset), None);
+        }
+        // A colour index per pixel from the frame's own levels, in integers (no rounding); up to
+        // 15 bits fit an i16, which is 6× faster here than computing in i64.
+        let kind = if self.bits <= 5 { Kind::Int16 } else { Kind::Int };
+        let levels = frames.to_kind(Kind::Uint8).bitwise_right_shift_tensor_scalar(8 - self.bits).to_kind(kind);
+        let channel = |k: i64, shift: i64| levels.select(1, k) * (1 << shift);
+        let index = (channel(0, 2 * self.bits) + channel(1, self.bits) + levels.select(1, 2)).to_kind(Kind::Int64).view([b, h * w]);
         let index = (index + which.to_device(frames.device()).view([b, 1]) * colours).view([-1]);
-        let lookup = |at: i64| (wb.narrow(1, at, c).matmul(&features) + wb.narrow(1, at + c, 1)).view([-1]).gather(0, &index, false).view([b, 1, h, w]);
+        let lookup = |at: i64| table(at).view([-1]).gather(0, &index, false).view([b, 1, h, w]);
         let mut score = lookup(0);
         if let Some(inv_count) = &self.inv_count {
             score += box_sum(&lookup(c + 1), self.context) * inv_count;
@@ -130,6 +157,40 @@ impl Detector {
         } else {
             let logits = own + cells(prior);
             (pool(&power(logits.sigmoid())), pixels.then_some(logits))
+        }
+    }
+}
+
+impl Detector {
+    /// q without the pixel logits, for u8 frames on the CPU: [`detector_cpu::cell_means`] on
+    /// the colour tables `table(0)` (and `table(C + 1)` with a context window).
+    fn cpu_q(&self, frames: &Tensor, table: &dyn Fn(i64) -> Tensor, which: &Tensor, prior: &Tensor, offset: f64) -> Tensor {
+        let (b, _, h, w) = frames.size4().expect("[B, 3, H, W]");
+        let values = |t: Tensor| Vec::<f32>::try_from(t.contiguous().view([-1])).expect("f32 tensor");
+        let score = values(table(0) + offset);
+        let context = self.inv_count.as_ref().map(|_| values(table(self.channels + 1)));
+        let which = Vec::<i64>::try_from(which).expect("i64 rows");
+        let prior_values = (!self.gate).then(|| values(prior.shallow_clone()));
+        let side = prior.size()[1] as usize;
+        let pass = Pass {
+            bits: self.bits as u32,
+            score: &score,
+            context: context.as_deref().map(|c| (c, self.context as usize, &self.cpu.inv_count[..])),
+            which: &which,
+            prior: prior_values.as_deref(),
+            power: self.power,
+            cell_y: &self.cpu.cell_y,
+            cell_x: &self.cpu.cell_x,
+            cell_pixels: &self.cpu.pixels,
+            side,
+        };
+        let frames = Vec::<u8>::try_from(frames.contiguous().view([-1])).expect("u8 frames");
+        let q = Tensor::from_slice(&detector_cpu::cell_means(&frames, (b as usize, h as usize, w as usize), &pass)).view([b, side as i64, side as i64]);
+        if self.gate {
+            let gate = (prior + GATE_OFFSET).sigmoid();
+            q * if self.power == 1.0 { gate } else { gate.pow_tensor_scalar(self.power) }
+        } else {
+            q
         }
     }
 }
@@ -280,6 +341,25 @@ mod tests {
             let (qk, lk) = d.forward(&frames.narrow(0, k, 1), &text(&pooled.narrow(0, k, 1)), &prior.narrow(0, k, 1), -1.0, true);
             assert!(qk.allclose(&q.narrow(0, k, 1), 1e-5, 1e-6, false), "frame {k}: q");
             assert!(lk.unwrap().allclose(&logits.as_ref().unwrap().narrow(0, k, 1), 1e-5, 1e-6, false), "frame {k}: logits");
+        }
+    }
+
+    #[test]
+    fn the_cpu_inference_pass_gives_the_q_of_the_libtorch_ops() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let (a, b) = (Tensor::randn([1, 16], (Kind::Float, Device::Cpu)), Tensor::randn([1, 16], (Kind::Float, Device::Cpu)));
+        let pooled = Tensor::cat(&[&a, &b, &a], 0);
+        let t = TextFeatures { tokens: Tensor::zeros([3, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([3, 1], (Kind::Float, Device::Cpu)), pooled };
+        let frames = Tensor::randint(256, [3, 3, 20, 40], (Kind::Uint8, Device::Cpu));
+        let prior = Tensor::randn([3, 8, 8], (Kind::Float, Device::Cpu)) * 3.0;
+        for (k, (gate, context, power, bits)) in [(false, 0, 1.0, 5), (true, 0, 1.0, 5), (true, 5, 3.0, 5), (false, 3, 2.5, 6), (true, 3, 4.0, 4)].into_iter().enumerate() {
+            let cfg = UNetConfig { detector_gate: gate, detector_power: power, detector_bits: bits, ..cfg(context) };
+            let d = Detector::new(vs.root() / format!("d{k}"), &cfg, [40, 20]);
+            let (want, _) = d.forward(&frames, &t, &prior, -1.0, true);
+            let (got, none) = tch::no_grad(|| d.forward(&frames, &t, &prior, -1.0, false));
+            assert!(none.is_none());
+            let diff = (&got - &want).abs().max().double_value(&[]);
+            assert!(got.allclose(&want, 1e-5, 1e-6, false), "gate {gate}, context {context}, power {power}, {bits} bits: {diff}");
         }
     }
 

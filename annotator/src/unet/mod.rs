@@ -2,6 +2,7 @@
 //! features are fused with the instruction at every scale, and a sigmoid affordance map out.
 
 mod detector;
+mod detector_cpu;
 pub mod explore;
 mod fusion;
 pub(crate) mod smooth;
