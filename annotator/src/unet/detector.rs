@@ -124,12 +124,12 @@ impl Detector {
         // same maps. A batch holds a few tasks, so one table per instruction, not per frame.
         let (distinct, which) = distinct_rows(&t.pooled);
         let wb = self.text.forward(&t.pooled.index_select(0, &distinct));
+        if !pixels && frames.device() == Device::Cpu && frames.kind() == Kind::Uint8 {
+            return (self.cpu_q(frames, &wb, &which, prior, offset), None);
+        }
         let features = self.colours.gelu("none").tr();
         let colours = features.size()[1];
         let table = |at: i64| wb.narrow(1, at, c).matmul(&features) + wb.narrow(1, at + c, 1);
-        if !pixels && frames.device() == Device::Cpu && frames.kind() == Kind::Uint8 {
-            return (self.cpu_q(frames, &table, &which, prior, offset), None);
-        }
         // A colour index per pixel from the frame's own levels, in integers (no rounding); up to
         // 15 bits fit an i16, which is 6× faster here than computing in i64.
         let kind = if self.bits <= 5 { Kind::Int16 } else { Kind::Int };
@@ -163,9 +163,14 @@ impl Detector {
 
 impl Detector {
     /// q without the pixel logits, for u8 frames on the CPU: [`detector_cpu::cell_means`] on
-    /// the colour tables `table(0)` (and `table(C + 1)` with a context window).
-    fn cpu_q(&self, frames: &Tensor, table: &dyn Fn(i64) -> Tensor, which: &Tensor, prior: &Tensor, offset: f64) -> Tensor {
+    /// the tables of the batch's colours made from the last layer's weights `wb` [U, ·].
+    fn cpu_q(&self, frames: &Tensor, wb: &Tensor, which: &Tensor, prior: &Tensor, offset: f64) -> Tensor {
         let (b, _, h, w) = frames.size4().expect("[B, 3, H, W]");
+        let c = self.channels;
+        let frames = Vec::<u8>::try_from(frames.contiguous().view([-1])).expect("u8 frames");
+        let (index, used) = detector_cpu::batch_colours(&frames, (h * w) as usize, self.bits as u32);
+        let features = self.colours.index_select(0, &Tensor::from_slice(&used)).gelu("none").tr();
+        let table = |at: i64| wb.narrow(1, at, c).matmul(&features) + wb.narrow(1, at + c, 1);
         let values = |t: Tensor| Vec::<f32>::try_from(t.contiguous().view([-1])).expect("f32 tensor");
         let score = values(table(0) + offset);
         let context = self.inv_count.as_ref().map(|_| values(table(self.channels + 1)));
@@ -173,7 +178,8 @@ impl Detector {
         let prior_values = (!self.gate).then(|| values(prior.shallow_clone()));
         let side = prior.size()[1] as usize;
         let pass = Pass {
-            bits: self.bits as u32,
+            index: &index,
+            colours: used.len(),
             score: &score,
             context: context.as_deref().map(|c| (c, self.context as usize, &self.cpu.inv_count[..])),
             which: &which,
@@ -184,8 +190,7 @@ impl Detector {
             cell_pixels: &self.cpu.pixels,
             side,
         };
-        let frames = Vec::<u8>::try_from(frames.contiguous().view([-1])).expect("u8 frames");
-        let q = Tensor::from_slice(&detector_cpu::cell_means(&frames, (b as usize, h as usize, w as usize), &pass)).view([b, side as i64, side as i64]);
+        let q = Tensor::from_slice(&detector_cpu::cell_means((b as usize, h as usize, w as usize), &pass)).view([b, side as i64, side as i64]);
         if self.gate {
             let gate = (prior + GATE_OFFSET).sigmoid();
             q * if self.power == 1.0 { gate } else { gate.pow_tensor_scalar(self.power) }

@@ -7,13 +7,37 @@
 //! tensors in again (docs/annotator.md, session 26). Training keeps the libtorch ops, which it
 //! needs for the gradients; `detector::tests` checks that both give the same q.
 
-/// What one inference pass reads besides the frames.
+/// Each pixel's colour as an index into the batch's own colours [B·H·W], and those colours
+/// (their index among the 2^(3·bits) quantised colours) in the order first seen, for `frames`
+/// [B, 3, H, W] u8 of `n` = H·W pixels a frame. A batch shows a few thousand of the 262,144
+/// colours of 6 bits, so only those are scored.
+pub(super) fn batch_colours(frames: &[u8], n: usize, bits: u32) -> (Vec<u32>, Vec<i64>) {
+    let drop = 8 - bits;
+    let mut slot = vec![u32::MAX; 1 << (3 * bits)];
+    let (mut index, mut used) = (Vec::with_capacity(frames.len() / 3), Vec::new());
+    for frame in frames.chunks_exact(3 * n) {
+        let (r, g, bl) = (&frame[..n], &frame[n..2 * n], &frame[2 * n..]);
+        for i in 0..n {
+            let colour = ((r[i] >> drop) as usize) << (2 * bits) | ((g[i] >> drop) as usize) << bits | (bl[i] >> drop) as usize;
+            if slot[colour] == u32::MAX {
+                slot[colour] = used.len() as u32;
+                used.push(colour as i64);
+            }
+            index.push(slot[colour]);
+        }
+    }
+    (index, used)
+}
+
+/// What one inference pass reads.
 pub(super) struct Pass<'a> {
-    /// Bits kept of each colour channel.
-    pub bits: u32,
-    /// Each distinct instruction's own score per colour, [U, 2^(3·bits)], the offset added.
+    /// Each pixel's colour among the batch's, [B·H·W] ([`batch_colours`]).
+    pub index: &'a [u32],
+    /// The batch's colours.
+    pub colours: usize,
+    /// Each distinct instruction's own score per colour of the batch, [U, colours], the offset added.
     pub score: &'a [f32],
-    /// With a context window: each distinct instruction's context score per colour, [U, 2^(3·bits)],
+    /// With a context window: each distinct instruction's context score per colour, [U, colours],
     /// the window's side and 1 / the frame pixels inside it around each pixel, [H, W].
     pub context: Option<(&'a [f32], usize, &'a [f32])>,
     /// The distinct instruction of each frame, [B].
@@ -28,26 +52,20 @@ pub(super) struct Pass<'a> {
     pub side: usize,
 }
 
-/// The mean of each map cell's pixel probabilities (to the power), [B, S, S], for `frames`
-/// [B, 3, H, W] u8, contiguous.
-pub(super) fn cell_means(frames: &[u8], (b, h, w): (usize, usize, usize), pass: &Pass) -> Vec<f32> {
-    let (n, s) = (h * w, pass.side);
-    let colours = 1usize << (3 * pass.bits);
-    let drop = 8 - pass.bits;
+/// The mean of each map cell's pixel probabilities (to the power), [B, S, S], for B frames of
+/// H×W pixels.
+pub(super) fn cell_means((b, h, w): (usize, usize, usize), pass: &Pass) -> Vec<f32> {
+    let (n, s, colours) = (h * w, pass.side, pass.colours);
     let mut out = vec![0f32; b * s * s];
-    let (mut index, mut ctx, mut rows) = (vec![0usize; n], vec![0f32; n], vec![0f32; n]);
+    let (mut ctx, mut rows) = (vec![0f32; n], vec![0f32; n]);
     for f in 0..b {
-        let frame = &frames[f * 3 * n..(f + 1) * 3 * n];
-        let (r, g, bl) = (&frame[..n], &frame[n..2 * n], &frame[2 * n..]);
-        for (i, o) in index.iter_mut().enumerate() {
-            *o = ((r[i] >> drop) as usize) << (2 * pass.bits) | ((g[i] >> drop) as usize) << pass.bits | (bl[i] >> drop) as usize;
-        }
+        let index = &pass.index[f * n..(f + 1) * n];
         let table = pass.which[f] as usize * colours;
         let score = &pass.score[table..table + colours];
         if let Some((context, k, inv_count)) = pass.context {
             let context = &context[table..table + colours];
-            for (c, &i) in ctx.iter_mut().zip(&index) {
-                *c = context[i];
+            for (c, &i) in ctx.iter_mut().zip(index) {
+                *c = context[i as usize];
             }
             box_mean(&ctx, &mut rows, (h, w), k, inv_count);
         }
@@ -57,7 +75,7 @@ pub(super) fn cell_means(frames: &[u8], (b, h, w): (usize, usize, usize), pass: 
             for x in 0..w {
                 let p = y * w + x;
                 let cell = cell_row + pass.cell_x[x];
-                let mut logit = score[index[p]];
+                let mut logit = score[index[p] as usize];
                 if pass.context.is_some() {
                     logit += rows[p];
                 }
