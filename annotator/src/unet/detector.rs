@@ -61,18 +61,37 @@ struct CpuCells {
     inv_count: Vec<f32>,
 }
 
-/// Cell of each of `full` frame pixels on an axis of `side` cells, and the [side, full] mean over them.
-fn axis(full: i64, side: i64, device: Device) -> (Tensor, Tensor) {
-    let cells: Vec<i64> = (0..full).map(|f| f * side / full).collect();
-    let mut counts = vec![0f32; side as usize];
+/// One axis of the frame on `side` map cells: each of its `full` pixels' cell, each cell's pixels.
+struct Axis {
+    cells: Vec<usize>,
+    counts: Vec<f32>,
+}
+
+fn axis(full: usize, side: usize) -> Axis {
+    let cells: Vec<usize> = (0..full).map(|f| f * side / full).collect();
+    let mut counts = vec![0f32; side];
     for &c in &cells {
-        counts[c as usize] += 1.0;
+        counts[c] += 1.0;
     }
-    let mut pool = vec![0f32; (side * full) as usize];
-    for (f, &c) in cells.iter().enumerate() {
-        pool[c as usize * full as usize + f] = 1.0 / counts[c as usize];
+    Axis { cells, counts }
+}
+
+impl Axis {
+    /// The cells as a tensor [full], and the [side, full] mean over each cell.
+    fn tensors(&self, device: Device) -> (Tensor, Tensor) {
+        let (full, side) = (self.cells.len(), self.counts.len());
+        let mut pool = vec![0f32; side * full];
+        for (f, &c) in self.cells.iter().enumerate() {
+            pool[c * full + f] = 1.0 / self.counts[c];
+        }
+        let cells: Vec<i64> = self.cells.iter().map(|&c| c as i64).collect();
+        (Tensor::from_slice(&cells).to_device(device), Tensor::from_slice(&pool).view([side as i64, full as i64]).to_device(device))
     }
-    (Tensor::from_slice(&cells).to_device(device), Tensor::from_slice(&pool).view([side, full]).to_device(device))
+}
+
+/// For each of `full` pixels, how many of the pixels within `r` of it lie inside the axis.
+fn inside(full: usize, r: usize) -> Vec<f32> {
+    (0..full).map(|i| ((i + r).min(full - 1) - i.saturating_sub(r) + 1) as f32).collect()
 }
 
 impl Detector {
@@ -80,21 +99,20 @@ impl Detector {
     pub fn new(p: nn::Path, cfg: &UNetConfig, frame: [usize; 2]) -> Self {
         let (channels, context, side) = (cfg.detector, cfg.detector_context, cfg.input);
         let device = p.device();
-        let (cell_x, pool_x) = axis(frame[0] as i64, side, device);
-        let (cell_y, pool_y) = axis(frame[1] as i64, side, device);
-        let cells = |t: &Tensor| Vec::<i64>::try_from(t.to_device(Device::Cpu)).expect("i64 cells").into_iter().map(|c| c as usize).collect::<Vec<_>>();
-        let (ys, xs) = (cells(&cell_y), cells(&cell_x));
-        let mut pixels = vec![0f32; (side * side) as usize];
-        for &y in &ys {
-            for &x in &xs {
-                pixels[y * side as usize + x] += 1.0;
-            }
-        }
-        let inv_count = (context > 0).then(|| {
-            let inside = |full: usize| Tensor::from_slice(&(0..full as i64).map(|i| ((i + context / 2).min(full as i64 - 1) - (i - context / 2).max(0) + 1) as f32).collect::<Vec<_>>());
-            (inside(frame[1]).view([1, 1, -1, 1]) * inside(frame[0]).view([1, 1, 1, -1])).reciprocal()
-        });
-        let cpu = CpuCells { cell_y: ys, cell_x: xs, pixels, inv_count: inv_count.as_ref().map(|t| Vec::<f32>::try_from(t.view([-1])).expect("f32 counts")).unwrap_or_default() };
+        let (xs, ys) = (axis(frame[0], side as usize), axis(frame[1], side as usize));
+        let (cell_x, pool_x) = xs.tensors(device);
+        let (cell_y, pool_y) = ys.tensors(device);
+        let pixels = ys.counts.iter().flat_map(|&y| xs.counts.iter().map(move |&x| y * x)).collect();
+        // 1 / the pixels of each pixel's window inside the frame, [H, W] row-major.
+        let inv_count: Vec<f32> = if context > 0 {
+            let r = context as usize / 2;
+            let (along_x, along_y) = (inside(frame[0], r), inside(frame[1], r));
+            along_y.iter().flat_map(|&y| along_x.iter().map(move |&x| 1.0 / (y * x))).collect()
+        } else {
+            Vec::new()
+        };
+        let inv_count_tensor = (context > 0).then(|| Tensor::from_slice(&inv_count).view([1, 1, frame[1] as i64, frame[0] as i64]).to_device(device));
+        let cpu = CpuCells { cell_y: ys.cells, cell_x: xs.cells, pixels, inv_count };
         Self {
             colours: p.var("colours", &[1 << (3 * cfg.detector_bits), channels], nn::Init::Randn { mean: 0.0, stdev: 0.1 }),
             bits: cfg.detector_bits,
@@ -103,7 +121,7 @@ impl Detector {
             context,
             power: cfg.detector_power,
             gate: cfg.detector_gate,
-            inv_count: inv_count.map(|t| t.to_device(device)),
+            inv_count: inv_count_tensor,
             cell_y,
             cell_x,
             pool_y,
@@ -371,7 +389,7 @@ mod tests {
     #[test]
     fn the_cell_means_are_the_share_eval_counts() {
         // 10 rows onto 4 cells: 3, 2, 3, 2 rows (f·4/10), as `eval::class_share` assigns them.
-        let (cells, pool) = axis(10, 4, Device::Cpu);
+        let (cells, pool) = axis(10, 4).tensors(Device::Cpu);
         assert_eq!(Vec::<i64>::try_from(&cells).unwrap(), vec![0, 0, 0, 1, 1, 2, 2, 2, 3, 3]);
         let mask: Vec<f32> = vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0];
         let means = Vec::<f32>::try_from(pool.matmul(&Tensor::from_slice(&mask))).unwrap();

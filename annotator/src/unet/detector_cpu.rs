@@ -57,7 +57,8 @@ pub(super) struct Pass<'a> {
 pub(super) fn cell_means((b, h, w): (usize, usize, usize), pass: &Pass) -> Vec<f32> {
     let (n, s, colours) = (h * w, pass.side, pass.colours);
     let mut out = vec![0f32; b * s * s];
-    let (mut ctx, mut rows) = (vec![0f32; n], vec![0f32; n]);
+    // Scratch for the context window: each pixel's context score, its row sums, its window mean.
+    let (mut ctx, mut rows, mut means) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
     for f in 0..b {
         let index = &pass.index[f * n..(f + 1) * n];
         let table = pass.which[f] as usize * colours;
@@ -67,7 +68,7 @@ pub(super) fn cell_means((b, h, w): (usize, usize, usize), pass: &Pass) -> Vec<f
             for (c, &i) in ctx.iter_mut().zip(index) {
                 *c = context[i as usize];
             }
-            box_mean(&ctx, &mut rows, (h, w), k, inv_count);
+            box_mean(&ctx, &mut rows, &mut means, (h, w), k, inv_count);
         }
         let cells = &mut out[f * s * s..(f + 1) * s * s];
         for y in 0..h {
@@ -77,7 +78,7 @@ pub(super) fn cell_means((b, h, w): (usize, usize, usize), pass: &Pass) -> Vec<f
                 let cell = cell_row + pass.cell_x[x];
                 let mut logit = score[index[p] as usize];
                 if pass.context.is_some() {
-                    logit += rows[p];
+                    logit += means[p];
                 }
                 if let Some(prior) = pass.prior {
                     logit += prior[f * s * s + cell];
@@ -104,10 +105,9 @@ fn power(x: f32, p: f64) -> f32 {
 }
 
 /// The mean of `x` [H, W] over the k×k window around each pixel, the frame's edge counting only
-/// the pixels inside it, into `out` (a row pass, then a column pass).
-fn box_mean(x: &[f32], out: &mut [f32], (h, w): (usize, usize), k: usize, inv_count: &[f32]) {
+/// the pixels inside it, into `out` (a row pass into `rows`, then a column pass).
+fn box_mean(x: &[f32], rows: &mut [f32], out: &mut [f32], (h, w): (usize, usize), k: usize, inv_count: &[f32]) {
     let r = k / 2;
-    let mut rows = vec![0f32; h * w];
     for y in 0..h {
         let (src, dst) = (&x[y * w..(y + 1) * w], &mut rows[y * w..(y + 1) * w]);
         for (xo, d) in dst.iter_mut().enumerate() {
