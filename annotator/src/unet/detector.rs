@@ -15,7 +15,7 @@
 //! of the neighbours' colours, a power of the probabilities before the cell means, the colours'
 //! bits (docs/annotator.md, sessions 25–26).
 
-use super::detector_cpu::{self, Pass};
+use super::detector_cpu::{self, Layout, Pass};
 use super::UNetConfig;
 use crate::text::TextFeatures;
 use tch::nn::{self, Module};
@@ -185,8 +185,14 @@ impl Detector {
     fn cpu_q(&self, frames: &Tensor, wb: &Tensor, which: &Tensor, prior: &Tensor, offset: f64) -> Tensor {
         let (b, _, h, w) = frames.size4().expect("[B, 3, H, W]");
         let c = self.channels;
-        let frames = Vec::<u8>::try_from(frames.contiguous().view([-1])).expect("u8 frames");
-        let (index, used) = detector_cpu::batch_colours(&frames, (h * w) as usize, self.bits as u32);
+        // The service's frames are in channels-last order ([`super::resize_frames`]).
+        let hwc = frames.permute([0, 2, 3, 1]);
+        let (frames, layout) = match (frames.is_contiguous(), hwc.is_contiguous()) {
+            (false, true) => (hwc, Layout::Interleaved),
+            _ => (frames.contiguous(), Layout::Planar),
+        };
+        let frames = Vec::<u8>::try_from(frames.view([-1])).expect("u8 frames");
+        let (index, used) = detector_cpu::batch_colours(&frames, (h * w) as usize, self.bits as u32, layout);
         let features = self.colours.index_select(0, &Tensor::from_slice(&used)).gelu("none").tr();
         let table = |at: i64| wb.narrow(1, at, c).matmul(&features) + wb.narrow(1, at + c, 1);
         let values = |t: Tensor| Vec::<f32>::try_from(t.contiguous().view([-1])).expect("f32 tensor");
@@ -373,16 +379,22 @@ mod tests {
         let (a, b) = (Tensor::randn([1, 16], (Kind::Float, Device::Cpu)), Tensor::randn([1, 16], (Kind::Float, Device::Cpu)));
         let pooled = Tensor::cat(&[&a, &b, &a], 0);
         let t = TextFeatures { tokens: Tensor::zeros([3, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([3, 1], (Kind::Float, Device::Cpu)), pooled };
-        let frames = Tensor::randint(256, [3, 3, 20, 40], (Kind::Uint8, Device::Cpu));
+        // 43 columns: the SIMD lanes' remainder is used too.
+        let frames = Tensor::randint(256, [3, 3, 20, 43], (Kind::Uint8, Device::Cpu));
+        let channels_last = frames.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2]);
+        assert!(!channels_last.is_contiguous());
         let prior = Tensor::randn([3, 8, 8], (Kind::Float, Device::Cpu)) * 3.0;
         for (k, (gate, context, power, bits)) in [(false, 0, 1.0, 5), (true, 0, 1.0, 5), (true, 5, 3.0, 5), (false, 3, 2.5, 6), (true, 3, 4.0, 4)].into_iter().enumerate() {
             let cfg = UNetConfig { detector_gate: gate, detector_power: power, detector_bits: bits, ..cfg(context) };
-            let d = Detector::new(vs.root() / format!("d{k}"), &cfg, [40, 20]);
+            let d = Detector::new(vs.root() / format!("d{k}"), &cfg, [43, 20]);
             let (want, _) = d.forward(&frames, &t, &prior, -1.0, true);
             let (got, none) = tch::no_grad(|| d.forward(&frames, &t, &prior, -1.0, false));
             assert!(none.is_none());
             let diff = (&got - &want).abs().max().double_value(&[]);
             assert!(got.allclose(&want, 1e-5, 1e-6, false), "gate {gate}, context {context}, power {power}, {bits} bits: {diff}");
+            // The same frames in the service's channels-last order.
+            let (got, _) = tch::no_grad(|| d.forward(&channels_last, &t, &prior, -1.0, false));
+            assert_eq!(got, tch::no_grad(|| d.forward(&frames, &t, &prior, -1.0, false)).0, "channels-last frames");
         }
     }
 
