@@ -72,16 +72,35 @@ fn big_stack<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> std::
 
 #[test]
 fn concurrent_clients_get_one_at_a_time_maps_and_errors_for_bad_requests() {
+    check_service("plain", &[]);
+}
+
+/// The cpu preset's kind of U-Net: the frames reach the detector at the world's render size, in
+/// the channels-last order the service keeps them in.
+#[test]
+fn the_same_holds_with_the_target_detector() {
+    let detector = [
+        "annotator.unet_explore=true",
+        "annotator.train_zoom=0",
+        "annotator.unet_detector=4",
+        "annotator.unet_detector_gate=true",
+        "annotator.unet_detector_context=3",
+        "annotator.unet_detector_power=3",
+        "annotator.unet_detector_bits=6",
+        "world.render_width=96",
+        "world.render_height=60",
+    ];
+    check_service("det", &detector);
+}
+
+fn check_service(name: &str, extra: &[&str]) {
     tch::set_num_threads(1);
     let dir = tempfile::tempdir().unwrap();
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u32;
-    let prefix = format!("t-ann-{}-{nanos:x}", std::process::id());
-    let cfg = Config::load(
-        Some("tiny"),
-        None,
-        &[format!("run.dir={:?}", dir.path().display().to_string()), format!("transport.prefix={prefix:?}"), "actor.count=4".into(), "annotator.serve_max_batch=8".into()],
-    )
-    .unwrap();
+    let prefix = format!("t-ann-{name}-{}-{nanos:x}", std::process::id());
+    let mut sets = vec![format!("run.dir={:?}", dir.path().display().to_string()), format!("transport.prefix={prefix:?}"), "actor.count=4".into(), "annotator.serve_max_batch=8".into()];
+    sets.extend(extra.iter().map(|s| s.to_string()));
+    let cfg = Config::load(Some("tiny"), None, &sets).unwrap();
     // A random-initialised U-Net that knows "log" only: "water" must be NOT_READY.
     tch::manual_seed(5);
     let ucfg = UNetConfig::new(&cfg);

@@ -41,74 +41,78 @@ fn wrong_type_names_key_and_value() {
 
 #[test]
 fn impossible_values_are_refused() {
-    let e = Config::load(None, None, &["replay.batch=0".into()]).unwrap_err().to_string();
+    // From the tiny preset: the cpu preset (the default) has the exploration head and detector on.
+    let e = Config::load(Some("tiny"), None, &["replay.batch=0".into()]).unwrap_err().to_string();
     assert!(e.contains("replay.batch = 0") && e.contains("between"), "{e}");
-    let e = Config::load(None, None, &["world.task=\"diamonds\"".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["world.task=\"diamonds\"".into()]).unwrap_err().to_string();
     assert!(e.contains("world.task") && e.contains("diamonds") && e.contains("wool"), "{e}");
     let e = Config::load(Some("huge"), None, &[]).unwrap_err().to_string();
     assert!(e.contains("huge") && e.contains("tiny"), "{e}");
-    let e = Config::load(None, None, &["annotator.collect_face_target=1.5".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["annotator.collect_face_target=1.5".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.collect_face_target") && e.contains("1.5") && e.contains("[0, 1]"), "{e}");
-    let e = Config::load(None, None, &["annotator.train_zoom=0.95".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["annotator.train_zoom=0.95".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.train_zoom") && e.contains("0.95") && e.contains("[0, 0.9]"), "{e}");
-    let e = Config::load(None, None, &["annotator.unet_smooth=-1".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["annotator.unet_smooth=-1".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_smooth") && e.contains("-1") && e.contains("[0, 8]"), "{e}");
-    let e = Config::load(None, None, &["annotator.train_peak_from=1".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["annotator.train_peak_from=1".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.train_peak_from") && e.contains("[0, 0.95]"), "{e}");
-    let e = Config::load(None, None, &["annotator.unet_stem=300".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["annotator.unet_stem=300".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_stem") && e.contains("300"), "{e}");
-    let e = Config::load(None, None, &["annotator.unet_pixel=300".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["annotator.unet_pixel=300".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_pixel") && e.contains("300"), "{e}");
-    let e = Config::load(None, None, &["annotator.unet_pos=8".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["annotator.unet_pos=8".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_pos") && e.contains("unet_pixel"), "{e}");
-    Config::load(None, None, &["annotator.unet_pos=8".into(), "annotator.unet_pixel=8".into()]).unwrap();
-    let e = Config::load(None, None, &["annotator.fine_top_k=4".into(), "annotator.fine_window_frac=0".into()]).unwrap_err().to_string();
+    Config::load(Some("tiny"), None, &["annotator.unet_pos=8".into(), "annotator.unet_pixel=8".into()]).unwrap();
+    let e = Config::load(Some("tiny"), None, &["annotator.fine_top_k=4".into(), "annotator.fine_window_frac=0".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.fine_top_k = 4") && e.contains("fine_window_frac"), "{e}");
-    let e = Config::load(None, None, &["annotator.fine_top_k=82".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["annotator.fine_top_k=82".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.fine_top_k = 82") && e.contains("81"), "{e}");
-    let e = Config::load(Some("cpu"), None, &["annotator.unet_explore=true".into()]).unwrap_err().to_string();
+    // The cpu preset has the exploration head, so zoom crops are refused there.
+    let e = Config::load(Some("cpu"), None, &["annotator.train_zoom=0.3".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_explore") && e.contains("train_zoom"), "{e}");
-    Config::load(Some("cpu"), None, &["annotator.unet_explore=true".into(), "annotator.train_zoom=0".into()]).unwrap();
-    let e = Config::load(None, None, &["annotator.train_share_loss=1".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["annotator.unet_explore=true".into(), "annotator.train_zoom=0.3".into()]).unwrap_err().to_string();
+    assert!(e.contains("annotator.unet_explore") && e.contains("train_zoom"), "{e}");
+    Config::load(Some("tiny"), None, &["annotator.unet_explore=true".into(), "annotator.train_zoom=0".into()]).unwrap();
+    let e = Config::load(Some("tiny"), None, &["annotator.train_share_loss=1".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.train_share_loss = 1") && e.contains("unet_explore"), "{e}");
     let explore = |extra: &str| vec!["annotator.unet_explore=true".to_string(), "annotator.train_zoom=0".into(), extra.into()];
-    let e = Config::load(None, None, &explore("annotator.train_share_loss=-1")).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &explore("annotator.train_share_loss=-1")).unwrap_err().to_string();
     assert!(e.contains("annotator.train_share_loss = -1") && e.contains("[0, 100]"), "{e}");
-    Config::load(None, None, &explore("annotator.train_share_loss=1")).unwrap();
-    let e = Config::load(None, None, &["annotator.unet_detector=16".into()]).unwrap_err().to_string();
+    Config::load(Some("tiny"), None, &explore("annotator.train_share_loss=1")).unwrap();
+    let e = Config::load(Some("tiny"), None, &["annotator.unet_detector=16".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_detector = 16") && e.contains("unet_explore"), "{e}");
-    Config::load(None, None, &explore("annotator.unet_detector=16")).unwrap();
-    let e = Config::load(None, None, &explore("annotator.unet_detector_gate=true")).unwrap_err().to_string();
+    Config::load(Some("tiny"), None, &explore("annotator.unet_detector=16")).unwrap();
+    let e = Config::load(Some("tiny"), None, &explore("annotator.unet_detector_gate=true")).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_detector_gate = true") && e.contains("unet_detector > 0"), "{e}");
     for k in ["4", "33"] {
-        let e = Config::load(None, None, &explore(&format!("annotator.unet_detector_context={k}"))).unwrap_err().to_string();
+        let e = Config::load(Some("tiny"), None, &explore(&format!("annotator.unet_detector_context={k}"))).unwrap_err().to_string();
         assert!(e.contains(&format!("annotator.unet_detector_context = {k}")) && e.contains("odd"), "{e}");
     }
-    let e = Config::load(None, None, &explore("annotator.unet_detector_context=5")).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &explore("annotator.unet_detector_context=5")).unwrap_err().to_string();
     assert!(e.contains("unet_detector > 0"), "{e}");
     for v in ["0.5", "5", "nan"] {
         let mut pw = explore("annotator.unet_detector=16");
         pw.push(format!("annotator.unet_detector_power={v}"));
-        let e = Config::load(None, None, &pw).unwrap_err().to_string();
+        let e = Config::load(Some("tiny"), None, &pw).unwrap_err().to_string();
         assert!(e.contains("annotator.unet_detector_power") && e.contains("[1, 4]"), "{e}");
     }
-    let e = Config::load(None, None, &explore("annotator.unet_detector_power=2")).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &explore("annotator.unet_detector_power=2")).unwrap_err().to_string();
     assert!(e.contains("unet_detector > 0"), "{e}");
     for v in ["3", "7"] {
-        let e = Config::load(None, None, &[format!("annotator.unet_detector_bits={v}")]).unwrap_err().to_string();
+        let e = Config::load(Some("tiny"), None, &[format!("annotator.unet_detector_bits={v}")]).unwrap_err().to_string();
         assert!(e.contains(&format!("annotator.unet_detector_bits = {v}")) && e.contains("4 to 6"), "{e}");
     }
     let mut ctx = explore("annotator.unet_detector=16");
     ctx.push("annotator.unet_detector_context=5".into());
-    Config::load(None, None, &ctx).unwrap();
-    let e = Config::load(None, None, &["annotator.unet_stem_layers=0".into()]).unwrap_err().to_string();
+    Config::load(Some("tiny"), None, &ctx).unwrap();
+    let e = Config::load(Some("tiny"), None, &["annotator.unet_stem_layers=0".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_stem_layers = 0") && e.contains("1 to 3"), "{e}");
-    let e = Config::load(None, None, &["nonsense".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["nonsense".into()]).unwrap_err().to_string();
     assert!(e.contains("section.key=value"), "{e}");
-    let e = Config::load(None, None, &["replay.reward_share=1.5".into()]).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &["replay.reward_share=1.5".into()]).unwrap_err().to_string();
     assert!(e.contains("replay.reward_share = 1.5") && e.contains("[0, 1]"), "{e}");
     let both = ["actor.terminal_on_success=true".into(), "actor.extend_past_done=true".into()];
-    let e = Config::load(None, None, &both).unwrap_err().to_string();
+    let e = Config::load(Some("tiny"), None, &both).unwrap_err().to_string();
     assert!(e.contains("actor.terminal_on_success") && e.contains("extend_past_done"), "{e}");
 }
 
@@ -121,13 +125,14 @@ fn round_trips_through_toml() {
 
 #[test]
 fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
+    // From the tiny preset, which has none of the options on (the cpu preset has the detector).
     let fp = |sets: &[&str]| {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        Config::load(Some("cpu"), None, &sets).unwrap().annotator_fingerprint()
+        Config::load(Some("tiny"), None, &sets).unwrap().annotator_fingerprint()
     };
     let base = fp(&[]);
     assert_eq!(base, fp(&[]), "the same settings give the same hash");
-    for changed in ["annotator.epochs=5", "annotator.grid=7", "world.task=\"wool\"", "world.size_x=128", "annotator.unet_embed=16", "annotator.train_zoom=0.1", "annotator.unet_pixel=8", "annotator.unet_smooth=1.5", "annotator.unet_stem=16", "annotator.train_peak_from=0.8", "annotator.fine_top_k=4"] {
+    for changed in ["annotator.epochs=5", "annotator.grid=7", "world.task=\"wool\"", "world.size_x=128", "annotator.unet_embed=32", "annotator.train_zoom=0.1", "annotator.unet_pixel=8", "annotator.unet_smooth=1.5", "annotator.unet_stem=16", "annotator.train_peak_from=0.8", "annotator.fine_top_k=4"] {
         assert_ne!(base, fp(&[changed]), "{changed} must change the hash");
     }
     assert_ne!(fp(&["annotator.unet_pixel=8"]), fp(&["annotator.unet_pixel=8", "annotator.unet_pos=4"]), "unet_pos must change the hash");
@@ -135,7 +140,7 @@ fn annotator_fingerprint_follows_what_shapes_the_u_net_only() {
     let explore = ["annotator.train_zoom=0", "annotator.unet_explore=true"];
     assert_ne!(fp(&explore), fp(&[explore[0], explore[1], "annotator.train_share_loss=1"]), "train_share_loss must change the hash");
     // Left out of the TOML at their defaults, so that adding the keys kept every earlier hash.
-    let toml = Config::load(Some("cpu"), None, &[]).unwrap().to_toml();
+    let toml = Config::load(Some("tiny"), None, &[]).unwrap().to_toml();
     for key in ["fine_top_k", "unet_explore", "train_share_loss", "unet_detector", "unet_detector_gate", "unet_detector_context", "unet_detector_power", "unet_detector_bits", "unet_stem_layers"] {
         assert!(!toml.contains(key), "{key} in {toml}");
     }
