@@ -260,6 +260,12 @@ mod tests {
         Detector { colours: d.colours.shallow_clone(), text: nn::Linear { ws: d.text.ws.shallow_clone(), bs: d.text.bs.as_ref().map(|b| b.shallow_clone()) }, ..other }
     }
 
+    /// Instruction features with the pooled rows `pooled` [B, 16] (the detector reads only those).
+    fn text(pooled: &Tensor) -> TextFeatures {
+        let b = pooled.size()[0];
+        TextFeatures { tokens: Tensor::zeros([b, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([b, 1], (Kind::Float, Device::Cpu)), pooled: pooled.shallow_clone() }
+    }
+
     /// 8 channels, 16-wide text, 8×8 maps, the context window given.
     fn cfg(context: i64) -> UNetConfig {
         UNetConfig { input: 8, detector: 8, detector_context: context, ..UNetConfig::unit_test() }
@@ -273,7 +279,7 @@ mod tests {
         // The same weights, gated.
         let gate = weights_of(&add, Detector { gate: true, ..Detector::new(vs.root() / "e", &cfg(0), [40, 20]) });
         let frames = Tensor::randint(256, [2, 3, 20, 40], (Kind::Uint8, Device::Cpu));
-        let t = TextFeatures { tokens: Tensor::zeros([2, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([2, 1], (Kind::Float, Device::Cpu)), pooled: Tensor::randn([2, 16], (Kind::Float, Device::Cpu)) };
+        let t = text(&Tensor::randn([2, 16], (Kind::Float, Device::Cpu)));
         let prior = |v: f64| Tensor::full([2, 8, 8], v, (Kind::Float, Device::Cpu));
         let p = |d: &Detector, v: f64| d.forward(&frames, &t, &prior(v), -2.0, true).1.unwrap().sigmoid();
         // The colour's own probability: the additive detector with a neutral prior.
@@ -291,7 +297,7 @@ mod tests {
         tch::manual_seed(6);
         let vs = nn::VarStore::new(Device::Cpu);
         let d = Detector::new(vs.root() / "d", &cfg(5), [40, 20]);
-        let t = TextFeatures { tokens: Tensor::zeros([1, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([1, 1], (Kind::Float, Device::Cpu)), pooled: Tensor::randn([1, 16], (Kind::Float, Device::Cpu)) };
+        let t = text(&Tensor::randn([1, 16], (Kind::Float, Device::Cpu)));
         let prior = Tensor::zeros([1, 8, 8], (Kind::Float, Device::Cpu));
         let frames = Tensor::randint(256, [1, 3, 20, 40], (Kind::Uint8, Device::Cpu));
         let logit = |f: &Tensor| d.forward(f, &t, &prior, 0.0, true).1.unwrap().get(0).get(10).get(20).double_value(&[]);
@@ -323,7 +329,7 @@ mod tests {
     #[test]
     fn a_pixels_score_reads_the_top_bits_of_each_channel() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let t = TextFeatures { tokens: Tensor::zeros([1, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([1, 1], (Kind::Float, Device::Cpu)), pooled: Tensor::randn([1, 16], (Kind::Float, Device::Cpu)) };
+        let t = text(&Tensor::randn([1, 16], (Kind::Float, Device::Cpu)));
         let prior = Tensor::zeros([1, 8, 8], (Kind::Float, Device::Cpu));
         let frames = Tensor::randint(256, [1, 3, 20, 40], (Kind::Uint8, Device::Cpu));
         for bits in [4, 5, 6] {
@@ -340,7 +346,7 @@ mod tests {
     fn the_power_applies_to_each_pixels_probability_before_the_cell_means() {
         let vs = nn::VarStore::new(Device::Cpu);
         let frames = Tensor::randint(256, [2, 3, 20, 40], (Kind::Uint8, Device::Cpu));
-        let t = TextFeatures { tokens: Tensor::zeros([2, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([2, 1], (Kind::Float, Device::Cpu)), pooled: Tensor::randn([2, 16], (Kind::Float, Device::Cpu)) };
+        let t = text(&Tensor::randn([2, 16], (Kind::Float, Device::Cpu)));
         let prior = Tensor::randn([2, 8, 8], (Kind::Float, Device::Cpu));
         for gate in [false, true] {
             let one = Detector::new(vs.root() / format!("d{gate}"), &UNetConfig { detector_gate: gate, ..cfg(0) }, [40, 20]);
@@ -362,7 +368,6 @@ mod tests {
         let pooled = Tensor::cat(&[&a, &b, &a, &a], 0);
         let (distinct, which) = distinct_rows(&pooled);
         assert_eq!((Vec::<i64>::try_from(&distinct).unwrap(), Vec::<i64>::try_from(&which).unwrap()), (vec![0, 1], vec![0, 1, 0, 0]));
-        let text = |p: &Tensor| TextFeatures { tokens: Tensor::zeros([p.size()[0], 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([p.size()[0], 1], (Kind::Float, Device::Cpu)), pooled: p.shallow_clone() };
         let frames = Tensor::randint(256, [4, 3, 20, 40], (Kind::Uint8, Device::Cpu));
         let prior = Tensor::randn([4, 8, 8], (Kind::Float, Device::Cpu));
         let (q, logits) = d.forward(&frames, &text(&pooled), &prior, -1.0, true);
@@ -378,7 +383,7 @@ mod tests {
         let vs = nn::VarStore::new(Device::Cpu);
         let (a, b) = (Tensor::randn([1, 16], (Kind::Float, Device::Cpu)), Tensor::randn([1, 16], (Kind::Float, Device::Cpu)));
         let pooled = Tensor::cat(&[&a, &b, &a], 0);
-        let t = TextFeatures { tokens: Tensor::zeros([3, 1, 16], (Kind::Float, Device::Cpu)), mask: Tensor::ones([3, 1], (Kind::Float, Device::Cpu)), pooled };
+        let t = text(&pooled);
         // 43 columns: the SIMD lanes' remainder is used too.
         let frames = Tensor::randint(256, [3, 3, 20, 43], (Kind::Uint8, Device::Cpu));
         let channels_last = frames.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2]);
