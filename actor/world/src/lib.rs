@@ -12,6 +12,7 @@ pub mod env;
 pub mod error;
 pub mod gen;
 pub mod grid;
+mod horizon;
 pub mod inventory;
 pub mod nav;
 pub mod physics;

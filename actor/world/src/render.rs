@@ -1,12 +1,13 @@
 //! CPU first-person renderer: one ray per pixel (`raycast::Tracer`, which skips the air above
-//! the terrain column by column) that stops at the view distance, procedural textures with
-//! distance-picked mips, face shading,
-//! sky gradient and distance fog; then sheep box models over the pixels their screen box covers.
+//! the terrain column by column) that stops at the view distance, except rising rays that a
+//! per-frame horizon (module `horizon`) proves reach the sky; procedural textures with distance-picked
+//! mips, face shading, sky gradient and distance fog; then sheep box models over the pixels their screen box covers.
 //! Writes RGB, semantic class and depth for the same pixels into a reused [`Frame`].
 
 use crate::blocks;
 use crate::entities::{self, Sheep};
 use crate::grid::World;
+use crate::horizon::Horizon;
 use crate::raycast::floor_i;
 pub use crate::raycast::{trace, Hit, Tracer};
 use crate::semantic;
@@ -123,7 +124,9 @@ impl Renderer {
         }
         let view = self.view(world, cam);
         let tracer = Tracer::new(world, cam.eye, view.fog.max_t, view.fog.in_water);
-        self.pixels(&tracer, view.basis, &view.fog, out);
+        // Under water the walk sees through water, which the proof does not model.
+        let horizon = if view.fog.in_water { None } else { Horizon::build(world, cam, (self.tan_x, self.tan_y), w, view.fog.max_t) };
+        self.pixels(&tracer, horizon.as_ref(), view.basis, &view.fog, out);
     }
 
     /// Draws the sheep over a frame of [`Renderer::render_terrain`] from the same camera.
@@ -144,12 +147,13 @@ impl Renderer {
     }
 
     /// Traces and shades every pixel (sheep come after).
-    fn pixels(&self, tracer: &Tracer, (f, r, u): ([f32; 3], [f32; 3], [f32; 3]), fog: &Fog, out: &mut Frame) {
+    fn pixels(&self, tracer: &Tracer, horizon: Option<&Horizon>, (f, r, u): ([f32; 3], [f32; 3], [f32; 3]), fog: &Fog, out: &mut Frame) {
         let eye = tracer.eye();
         let pixels = self.rays.iter().zip(out.rgb.chunks_exact_mut(3)).zip(out.semantic.iter_mut().zip(out.depth.iter_mut()));
         for ((ray, rgb), (class, depth)) in pixels {
             let d = to_world(*ray, f, r, u);
-            let (colour, c, t) = match tracer.trace(d) {
+            let sky = horizon.is_some_and(|h| h.clears(d));
+            let (colour, c, t) = match if sky { None } else { tracer.trace(d) } {
                 None => (to_u8(sky_colour(d[1], fog.in_water)), semantic::SKY, fog.max_t),
                 Some(hit) => (self.shade_block(&hit, eye, d, fog), hit.block, hit.t),
             };
@@ -157,6 +161,13 @@ impl Renderer {
             *class = c;
             *depth = t;
         }
+    }
+
+    /// The world direction of every pixel's ray from `cam`, in pixel order.
+    #[cfg(test)]
+    pub(crate) fn world_rays<'a>(&'a self, cam: &Camera) -> impl Iterator<Item = [f32; 3]> + 'a {
+        let (f, r, u) = basis(cam.yaw, cam.pitch);
+        self.rays.iter().map(move |&ray| to_world(ray, f, r, u))
     }
 
     fn mip_level(&self, t: f32) -> usize {

@@ -152,7 +152,7 @@ impl Textures {
         self.texels.get((b as usize * 3 + face) * PER_FACE + offset).copied().unwrap_or(MISSING)
     }
 
-    /// The same texel shaded for `LIT_SHADE[variant]`, as [`lit_texel`] writes it.
+    /// The same texel shaded for `LIT_SHADE[variant]`, as `lit_texel` writes it.
     #[inline]
     pub fn lit(&self, b: Block, variant: usize, offset: usize) -> [u8; 4] {
         match self.lit.get((b as usize * 4 + variant) * PER_FACE + offset) {
