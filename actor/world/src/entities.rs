@@ -74,10 +74,9 @@ pub const SHEARED_MODEL: [ModelBox; 7] = [
 /// Box around both models, tested first.
 const MODEL_BOUNDS: ModelBox = mb([-0.45, 0.0, -0.65], [0.45, 1.3, 1.0], WOOL, false);
 
-/// Bound on the distance from the body position (feet centre) to any point of either model:
-/// the farthest corner of `MODEL_BOUNDS` is sqrt(0.45² + 1.3² + 1.0²) ≈ 1.70 away; the margin
-/// covers rounding in the renderer's distance.
-pub const MODEL_RADIUS: f32 = 1.72;
+/// Half the diagonal of `MODEL_BOUNDS` (sqrt(0.45² + 0.65² + 0.825²) ≈ 1.144), with a margin
+/// for rounding: the radius of `Sheep::bounding_sphere`.
+const BOUNDS_RADIUS: f32 = 1.15;
 
 /// Ray (origin, inverse direction) against a box: entry distance and entry axis, if the ray
 /// enters it before `limit`.
@@ -150,6 +149,24 @@ impl Sheep {
         }
         let jump = self.walking && self.body.collided_horizontally && self.body.on_ground;
         self.body.tick(world, wish, jump);
+    }
+
+    /// World position of a point given in the model's frame, for the sheep's (sin, cos) yaw.
+    fn to_world(&self, (s, c): (f32, f32), m: [f32; 3]) -> [f32; 3] {
+        let p = self.body.pos;
+        [p[0] - c * m[0] - s * m[2], p[1] + m[1], p[2] - s * m[0] + c * m[2]]
+    }
+
+    /// The eight corners of the box around the model (either model), in world space.
+    pub fn bounds_corners(&self, rot: (f32, f32)) -> [[f32; 3]; 8] {
+        let (lo, hi) = (MODEL_BOUNDS.min, MODEL_BOUNDS.max);
+        std::array::from_fn(|k| self.to_world(rot, [if k & 1 == 0 { lo[0] } else { hi[0] }, if k & 2 == 0 { lo[1] } else { hi[1] }, if k & 4 == 0 { lo[2] } else { hi[2] }]))
+    }
+
+    /// A sphere holding the model: its centre in world space and its radius.
+    pub fn bounding_sphere(&self, rot: (f32, f32)) -> ([f32; 3], f32) {
+        let (lo, hi) = (MODEL_BOUNDS.min, MODEL_BOUNDS.max);
+        (self.to_world(rot, std::array::from_fn(|a| 0.5 * (lo[a] + hi[a]))), BOUNDS_RADIUS)
     }
 
     /// Ray against the model: nearest hit distance (in units of `dir`), box index and local

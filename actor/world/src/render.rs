@@ -5,7 +5,7 @@
 //! Writes RGB, semantic class and depth for the same pixels into a reused [`Frame`].
 
 use crate::blocks;
-use crate::entities::{self, Sheep};
+use crate::entities::Sheep;
 use crate::grid::World;
 use crate::horizon::Horizon;
 use crate::raycast::floor_i;
@@ -171,7 +171,8 @@ impl Renderer {
     }
 
     fn mip_level(&self, t: f32) -> usize {
-        self.mip_dist.iter().take_while(|&&d| t > d).count()
+        // The distances rise, so this counts the ones passed without a branch per level.
+        self.mip_dist.iter().map(|&d| (t > d) as usize).sum()
     }
 
     fn shade_block(&self, hit: &Hit, eye: [f32; 3], d: [f32; 3], fog: &Fog) -> [u8; 3] {
@@ -204,17 +205,12 @@ impl Renderer {
     }
 
     /// Screen rectangle [x0, x1) × [y0, y1) that may show the sheep; None when off screen.
-    fn screen_rect(&self, s: &Sheep, cam: &Camera, (f, r, u): ([f32; 3], [f32; 3], [f32; 3])) -> Option<[usize; 4]> {
-        let p = s.pos();
-        let rad = 1.05;
+    fn screen_rect(&self, s: &Sheep, rot: (f32, f32), cam: &Camera, (f, r, u): ([f32; 3], [f32; 3], [f32; 3])) -> Option<[usize; 4]> {
         let (mut x0, mut x1, mut y0, mut y1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
         let mut behind = 0;
-        for k in 0..8 {
-            let q = [
-                p[0] + if k & 1 == 0 { -rad } else { rad },
-                p[1] + if k & 2 == 0 { 0.0 } else { 1.4 },
-                p[2] + if k & 4 == 0 { -rad } else { rad },
-            ];
+        // The model's own (turned) box: the pixels a pixel-centre ray could hit it from lie
+        // within its corners' projections, and the rounding below keeps half a pixel spare.
+        for q in s.bounds_corners(rot) {
             let rel = [q[0] - cam.eye[0], q[1] - cam.eye[1], q[2] - cam.eye[2]];
             let z = dot(rel, f);
             if z < 0.05 {
@@ -249,13 +245,17 @@ impl Renderer {
         if dist2 > (max_t + 2.0) * (max_t + 2.0) {
             return;
         }
-        let Some([x0, x1, y0, y1]) = self.screen_rect(s, cam, b) else { return };
+        let rot = s.rotation();
+        let Some([x0, x1, y0, y1]) = self.screen_rect(s, rot, cam, b) else { return };
         let (f, r, u) = b;
         let fog_scale = 1.0 / (max_t - fog_start);
-        let rot = s.rotation();
         // No ray meets the model nearer than this, so pixels whose terrain is nearer skip the
-        // box tests (most of the rectangle when the sheep is behind a hill or trunk).
-        let near = dist2.sqrt() - entities::MODEL_RADIUS;
+        // box tests (most of the rectangle when the sheep is behind a hill or trunk); and a
+        // ray that misses the sphere round the model's box misses the box.
+        let (centre, radius) = s.bounding_sphere(rot);
+        let m = [centre[0] - cam.eye[0], centre[1] - cam.eye[1], centre[2] - cam.eye[2]];
+        let outside = dot(m, m) - radius * radius;
+        let near = dot(m, m).sqrt() - radius;
         for j in y0..y1 {
             for i in x0..x1 {
                 let pi = j * self.width + i;
@@ -264,6 +264,10 @@ impl Renderer {
                 }
                 let ray = self.rays[pi];
                 let d = to_world(ray, f, r, u);
+                let along = dot(m, d);
+                if outside > 0.0 && (along <= 0.0 || along * along < outside) {
+                    continue;
+                }
                 let Some((t, bi, local, axis)) = s.intersect_rot(rot, cam.eye, d, out.depth[pi].min(max_t)) else { continue };
                 let mb = s.model()[bi];
                 let shade = [0.8, 1.0, 0.65][axis];
