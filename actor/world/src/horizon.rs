@@ -26,6 +26,9 @@ const MARGIN: f32 = 0.01;
 const TAU_SLACK: f32 = 1e-4;
 /// Beyond this horizontal distance a 4×4 group counts as one column as high as its highest.
 const COARSE_FROM: f32 = 12.0;
+/// Blocks beyond the view distance that the horizon still covers, against rounding in the
+/// walk's distances.
+const REACH_SLACK: f32 = 1.0;
 /// Widest |τ| binned (≈ 83° off the camera's heading).
 const TAU_CAP: f32 = 8.0;
 
@@ -81,7 +84,9 @@ impl Horizon {
             tau_lo: -tau_max,
             scale: bins as f32 / (2.0 * tau_max),
         };
-        h.cover(world, max_t);
+        // The walk enters a column while its (rounded) distance is within max_t; a block
+        // further on is more than rounding away.
+        h.cover(world, max_t + REACH_SLACK);
         Some(h)
     }
 
@@ -256,6 +261,30 @@ mod tests {
         }
         // Not vacuous: most of the sky is proven.
         assert!(proven * 2 > sky, "{proven} of {sky} sky rays proven");
+    }
+
+    #[test]
+    fn the_view_distance_is_covered_with_a_margin() {
+        // A wall exactly the view distance away along −x (found in review): the walk's
+        // distance to it is 48.0, within max_t, so it hits, and the horizon must cover it.
+        let mut world = World::new_empty(96, 96, 32, 2);
+        for x in 0..96 {
+            for z in 0..96 {
+                world.set(x, 0, z, blocks::STONE);
+                if x == 15 {
+                    for y in 1..20 {
+                        world.set(x, y, z, blocks::STONE);
+                    }
+                }
+            }
+        }
+        let eye = [64.0, 10.0, 48.5];
+        let d = [-1.0, 1e-4, 0.0];
+        assert!(trace(&world, eye, d, VIEW, false).is_some_and(|h| h.t == VIEW));
+        let (_, tan) = renderer(8);
+        let h = Horizon::build(&world, &Camera { eye, yaw: 90.0, pitch: 0.0 }, (tan, tan), 64, VIEW).expect("rays rise");
+        assert!(!h.clears(d));
+        assert!(h.clears([-0.8, 0.6, 0.0]));
     }
 
     #[test]

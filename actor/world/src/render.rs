@@ -207,14 +207,16 @@ impl Renderer {
     /// Screen rectangle [x0, x1) × [y0, y1) that may show the sheep; None when off screen.
     fn screen_rect(&self, s: &Sheep, rot: (f32, f32), cam: &Camera, (f, r, u): ([f32; 3], [f32; 3], [f32; 3])) -> Option<[usize; 4]> {
         let (mut x0, mut x1, mut y0, mut y1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
-        let mut behind = 0;
+        let (mut near, mut behind) = (0, 0);
         // The model's own (turned) box: the pixels a pixel-centre ray could hit it from lie
         // within its corners' projections, and the rounding below keeps half a pixel spare.
         for q in s.bounds_corners(rot) {
             let rel = [q[0] - cam.eye[0], q[1] - cam.eye[1], q[2] - cam.eye[2]];
             let z = dot(rel, f);
             if z < 0.05 {
-                behind += 1;
+                near += 1;
+                // Only a box wholly behind the eye's plane is out of every ray's way.
+                behind += (z < -1e-3) as usize;
                 continue;
             }
             let sx = dot(rel, r) / z / self.tan_x;
@@ -227,8 +229,8 @@ impl Renderer {
         if behind == 8 {
             return None;
         }
-        if behind > 0 {
-            // Straddles the eye plane: the projection is unbounded, test the whole screen.
+        if near > 0 {
+            // At or across the eye plane: the projection is unbounded, test the whole screen.
             return Some([0, self.width, 0, self.height]);
         }
         let to_px = |v: f32, n: usize| (((v + 1.0) * 0.5 * n as f32).floor().max(0.0) as usize).min(n);
@@ -336,4 +338,29 @@ fn sky_colour(dy: f32, in_water: bool) -> [f32; 3] {
         return WATER_FOG;
     }
     mix(SKY_HORIZON, SKY_ZENITH, dy.clamp(0.0, 1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sheep_at_the_eye_is_drawn() {
+        // Found in review: the eye inside the sheep's face box, so every corner of the model
+        // box is within 0.05 of the eye's plane or behind it; the sheep must still fill the view.
+        let mut world = World::new_empty(32, 32, 16, 2);
+        for x in 0..32 {
+            for z in 0..32 {
+                world.set(x, 4, z, blocks::STONE);
+            }
+        }
+        let sheep = [Sheep::new([10.5, 5.0, 10.5], 0.0)];
+        let r = Renderer::new(16, 16, 70.0, 1.0, 48.0);
+        let mut out = Frame::new(16, 16);
+        r.render(&world, &sheep, &Camera { eye: [10.5, 5.9, 11.455], yaw: 0.0, pitch: 0.0 }, &mut out);
+        assert!(out.semantic.iter().all(|&c| c == semantic::SHEEP), "{:?}", out.semantic);
+        // A step back, the face is ahead and the screen rectangle is used.
+        r.render(&world, &sheep, &Camera { eye: [10.5, 5.9, 13.0], yaw: 180.0, pitch: 0.0 }, &mut out);
+        assert_eq!(out.semantic[8 * 16 + 8], semantic::SHEEP);
+    }
 }
