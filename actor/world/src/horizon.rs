@@ -12,7 +12,6 @@
 //! any segment where φ > 0), with no trigonometry.
 
 use crate::grid::{World, LEVEL_SHIFTS};
-use crate::render::Camera;
 
 /// Most bins in a frame (four per pixel column of a 256-wide frame).
 const MAX_BINS: usize = 1024;
@@ -38,8 +37,8 @@ pub(crate) struct Horizon {
     need: [f32; MAX_BINS],
     bins: usize,
     eye: [f32; 3],
-    /// The camera's horizontal heading (φ axis) and right (λ axis), unit x–z vectors, as in
-    /// [`crate::render::basis`].
+    /// The camera's horizontal heading (φ axis) and right (λ axis), unit x–z vectors from
+    /// the renderer's basis.
     ahead: [f32; 2],
     right: [f32; 2],
     tau_lo: f32,
@@ -50,12 +49,13 @@ pub(crate) struct Horizon {
 impl Horizon {
     /// None when no ray of the frame can be proven: none rises, or a block above the eye
     /// stands in its own column (under a tree crown; proving the rays that pass beneath it
-    /// cost more to build than it saved). `tan_x`, `tan_y` are the frustum's half extents,
-    /// `width` its pixel columns.
-    pub(crate) fn build(world: &World, cam: &Camera, (tan_x, tan_y): (f32, f32), width: usize, max_t: f32) -> Option<Horizon> {
-        let eye = cam.eye;
-        let (sp, cp) = cam.pitch.to_radians().sin_cos();
-        let (sy, cy) = cam.yaw.to_radians().sin_cos();
+    /// cost more to build than it saved). `(f, r, u)` is the camera's basis
+    /// ([`crate::render::basis`]), `tan_x`, `tan_y` the frustum's half extents, `width` its
+    /// pixel columns.
+    pub(crate) fn build(world: &World, eye: [f32; 3], (f, r, u): ([f32; 3], [f32; 3], [f32; 3]), (tan_x, tan_y): (f32, f32), width: usize, max_t: f32) -> Option<Horizon> {
+        // The right vector is level, (−cos yaw, 0, −sin yaw); sin and cos of the pitch are
+        // −f_y and u_y.
+        let (sp, cp) = (-f[1], u[1]);
         // The top row rises most; camera-space (a, b, c) has φ = b·sin(pitch) + c·cos(pitch)
         // and height b·cos(pitch) − c·sin(pitch).
         if cp * tan_y - sp <= 0.0 {
@@ -79,8 +79,8 @@ impl Horizon {
             need: [0.0; MAX_BINS],
             bins,
             eye,
-            ahead: [-sy, cy],
-            right: [-cy, -sy],
+            ahead: [r[2], -r[0]],
+            right: [r[0], r[2]],
             tau_lo: -tau_max,
             scale: bins as f32 / (2.0 * tau_max),
         };
@@ -221,7 +221,7 @@ mod tests {
     use super::*;
     use crate::blocks;
     use crate::raycast::trace;
-    use crate::render::{Camera, Renderer};
+    use crate::render::{basis, Camera, Renderer};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -248,7 +248,7 @@ mod tests {
                 let (yaw, pitch) = (rng.random_range(-180.0..180.0f32), rng.random_range(-70.0..70.0f32));
                 let in_water = world.get(eye[0].floor() as i32, eye[1].floor() as i32, eye[2].floor() as i32) == blocks::WATER;
                 let cam = Camera { eye, yaw, pitch };
-                let Some(h) = Horizon::build(&world, &cam, (tan, tan), 48, VIEW) else { continue };
+                let Some(h) = Horizon::build(&world, eye, basis(yaw, pitch), (tan, tan), 48, VIEW) else { continue };
                 for d in r.world_rays(&cam) {
                     let hit = trace(&world, eye, d, VIEW, in_water);
                     sky += hit.is_none() as usize;
@@ -282,7 +282,7 @@ mod tests {
         let d = [-1.0, 1e-4, 0.0];
         assert!(trace(&world, eye, d, VIEW, false).is_some_and(|h| h.t == VIEW));
         let (_, tan) = renderer(8);
-        let h = Horizon::build(&world, &Camera { eye, yaw: 90.0, pitch: 0.0 }, (tan, tan), 64, VIEW).expect("rays rise");
+        let h = Horizon::build(&world, eye, basis(90.0, 0.0), (tan, tan), 64, VIEW).expect("rays rise");
         assert!(!h.clears(d));
         assert!(h.clears([-0.8, 0.6, 0.0]));
     }
@@ -303,7 +303,7 @@ mod tests {
         }
         let eye = [32.5, 6.62, 32.5];
         let tan = 35f32.to_radians().tan();
-        let h = Horizon::build(&world, &Camera { eye, yaw: 0.0, pitch: 0.0 }, (tan, tan), 64, VIEW).expect("rays rise");
+        let h = Horizon::build(&world, eye, basis(0.0, 0.0), (tan, tan), 64, VIEW).expect("rays rise");
         let toward = |dx: f32, dy: f32| {
             let n = (dx * dx + dy * dy + 1.0).sqrt();
             [dx / n, dy / n, 1.0 / n]
@@ -318,6 +318,6 @@ mod tests {
         // With a block over the eye's head (a tree crown) there is no horizon.
         let mut roofed = world.clone();
         roofed.set(32, 9, 32, blocks::STONE);
-        assert!(Horizon::build(&roofed, &Camera { eye, yaw: 0.0, pitch: 0.0 }, (tan, tan), 64, VIEW).is_none());
+        assert!(Horizon::build(&roofed, eye, basis(0.0, 0.0), (tan, tan), 64, VIEW).is_none());
     }
 }

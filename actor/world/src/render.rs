@@ -1,7 +1,8 @@
 //! CPU first-person renderer: one ray per pixel (`raycast::Tracer`, which skips the air above
 //! the terrain column by column) that stops at the view distance, except rising rays that a
-//! per-frame horizon (module `horizon`) proves reach the sky; procedural textures with distance-picked
-//! mips, face shading, sky gradient and distance fog; then sheep box models over the pixels their screen box covers.
+//! per-frame horizon (module `horizon`) proves reach the sky; procedural textures with
+//! distance-picked mips, face shading, sky gradient and distance fog; then sheep box models
+//! over the pixels their screen box covers.
 //! Writes RGB, semantic class and depth for the same pixels into a reused [`Frame`].
 
 use crate::blocks;
@@ -125,7 +126,7 @@ impl Renderer {
         let view = self.view(world, cam);
         let tracer = Tracer::new(world, cam.eye, view.fog.max_t, view.fog.in_water);
         // Under water the walk sees through water, which the proof does not model.
-        let horizon = if view.fog.in_water { None } else { Horizon::build(world, cam, (self.tan_x, self.tan_y), w, view.fog.max_t) };
+        let horizon = if view.fog.in_water { None } else { Horizon::build(world, cam.eye, view.basis, (self.tan_x, self.tan_y), w, view.fog.max_t) };
         self.pixels(&tracer, horizon.as_ref(), view.basis, &view.fog, out);
     }
 
@@ -242,22 +243,20 @@ impl Renderer {
 
     #[allow(clippy::too_many_arguments)]
     fn draw_sheep(&self, s: &Sheep, cam: &Camera, b: ([f32; 3], [f32; 3], [f32; 3]), in_water: bool, max_t: f32, fog_start: f32, out: &mut Frame) {
-        let p = s.pos();
-        let dist2 = (p[0] - cam.eye[0]).powi(2) + (p[1] - cam.eye[1]).powi(2) + (p[2] - cam.eye[2]).powi(2);
-        if dist2 > (max_t + 2.0) * (max_t + 2.0) {
+        // The sphere round the model's box: no ray meets the model nearer than `near`, so
+        // pixels whose terrain is nearer skip the box tests (most of the rectangle when the
+        // sheep is behind a hill or trunk), and a ray that misses the sphere misses the box.
+        let rot = s.rotation();
+        let (centre, radius) = s.bounding_sphere(rot);
+        let m = [centre[0] - cam.eye[0], centre[1] - cam.eye[1], centre[2] - cam.eye[2]];
+        let near = dot(m, m).sqrt() - radius;
+        if near > max_t {
             return;
         }
-        let rot = s.rotation();
+        let outside = dot(m, m) - radius * radius;
         let Some([x0, x1, y0, y1]) = self.screen_rect(s, rot, cam, b) else { return };
         let (f, r, u) = b;
         let fog_scale = 1.0 / (max_t - fog_start);
-        // No ray meets the model nearer than this, so pixels whose terrain is nearer skip the
-        // box tests (most of the rectangle when the sheep is behind a hill or trunk); and a
-        // ray that misses the sphere round the model's box misses the box.
-        let (centre, radius) = s.bounding_sphere(rot);
-        let m = [centre[0] - cam.eye[0], centre[1] - cam.eye[1], centre[2] - cam.eye[2]];
-        let outside = dot(m, m) - radius * radius;
-        let near = dot(m, m).sqrt() - radius;
         for j in y0..y1 {
             for i in x0..x1 {
                 let pi = j * self.width + i;
