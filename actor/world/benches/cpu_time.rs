@@ -7,10 +7,14 @@ use std::time::{Duration, Instant};
 use world::scripted::RandomPolicy;
 use world::{Env, TaskKind, WorldConfig};
 
-/// CPU time of this thread from Linux's scheduler statistics (ns); None elsewhere.
+/// CPU time of this thread (ns resolution: the scheduler's statistics in
+/// `/proc/thread-self/schedstat` advance only at ticks, 4 ms here, 2 % of a run); None where the
+/// clock is missing.
 fn thread_cpu() -> Option<Duration> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    s.split_whitespace().next()?.parse().ok().map(Duration::from_nanos)
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec for the call.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    (rc == 0).then(|| Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32))
 }
 
 /// Seconds per step of one run, and whether it is CPU time (else wall clock).

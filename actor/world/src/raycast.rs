@@ -75,7 +75,7 @@ impl<'w> Tracer<'w> {
         if cy0 < 0 {
             return Some(Hit { t: 0.0, block: blocks::BEDROCK, cell: self.c0, axis: 3, step: step[2] });
         }
-        let ray = Ray { o, d, inv: [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]], max_t, falling: step[1] < 0, above_all: self.above_all };
+        let ray = Ray { o, inv: [1.0 / d[0], 1.0 / d[1], 1.0 / d[2]], falling: step[1] < 0, done_above: if step[1] < 0 { f32::INFINITY } else { self.above_all } };
         let (sx, sz) = (world.sx as i32, world.sz as i32);
         let (cells, tops, gaps, h) = (world.raw(), world.column_tops(), world.column_gaps(), world.h);
         let see_through = self.see_through;
@@ -110,12 +110,14 @@ impl<'w> Tracer<'w> {
             // and `col` is its column index.
             let top = unsafe { *tops.get_unchecked(col as usize) };
             // SAFETY: as for `tops`, which has the same length.
-            if y_low < top && !in_gap(unsafe { *gaps.get_unchecked(col as usize) }, y_low, if ray.falling { y_enter } else { y_leave }) {
+            // `&`, not `&&` (here, in `in_gap` and for the group below): one branch for the
+            // whole test instead of two, which timed faster (docs/world.md, session 29).
+            if (y_low < top) & !in_gap(unsafe { *gaps.get_unchecked(col as usize) }, y_low, if ray.falling { y_enter } else { y_leave }) {
                 let found = scan(cells, col as usize * h, top, y_enter, y_leave, see_through, &ray, t, axis);
                 if let Some((y, t_hit, ax, b)) = found {
                     return (t_hit <= max_t).then_some(Hit { t: t_hit, block: b, cell: [cx, y, cz], axis: ax, step: if ax < 3 { step[ax] } else { 0 } });
                 }
-            } else if !ray.falling && y_low >= ray.above_all {
+            } else if y_low >= ray.done_above {
                 // Rising above every block: nothing more to hit.
                 return None;
             }
@@ -136,9 +138,9 @@ impl<'w> Tracer<'w> {
             y_enter = y_leave;
             axis = if via_z { 2 } else { 0 };
             // In a new 4×4 group whose top is below the ray: try crossing whole groups.
-            if ((cx ^ ox) | (cz ^ oz)) >> LEVEL_SHIFTS[1] != 0 && y_enter >= world.top_above(1, cx, cz) {
+            if (((cx ^ ox) | (cz ^ oz)) >> LEVEL_SHIFTS[1] != 0) & (y_enter >= world.top_above(1, cx, cz)) {
                 // By value, so the walk's state is not forced into memory.
-                if let Some((nx, nz, nt, na)) = ray.skip_groups(world, cx, cz, t)? {
+                if let Some((nx, nz, nt, na)) = self.skip_groups(d, ray.inv[0], ray.inv[2], cx, cz, t)? {
                     (cx, cz, t, axis) = (nx, nz, nt, na);
                     y_enter = o[1] + d[1] * t;
                     tx = exit_t(step[0], cx, 1, o[0], ray.inv[0]);
@@ -155,7 +157,7 @@ impl<'w> Tracer<'w> {
 /// one floor(y_enter)..=floor(y_leave), and the gap's bounds are integers.
 #[inline]
 fn in_gap(gap: [f32; 2], y_low: f32, y_high: f32) -> bool {
-    y_low >= gap[0] && y_high < gap[1]
+    (y_low >= gap[0]) & (y_high < gap[1])
 }
 
 /// Cells of one column (index of y = 0: `base`) in ray order between the heights where the ray
@@ -204,22 +206,23 @@ fn scan(cells: &[Block], base: usize, top: f32, y_enter: f32, y_leave: f32, see_
 /// Per-ray constants.
 struct Ray {
     o: [f32; 3],
-    d: [f32; 3],
     inv: [f32; 3],
-    // No `step`: copying the signs into the struct cost a store-forwarding stall per ray;
-    // `skip_groups` recomputes the two it needs.
-    max_t: f32,
     falling: bool,
-    above_all: f32,
+    /// A rising ray that gets this high is done (every block is below it); never for a
+    /// falling one.
+    done_above: f32,
 }
 
-impl Ray {
+impl Tracer<'_> {
     /// From column (cx, cz) at distance t, crosses 4×4 and 16×16 column groups that lie wholly
-    /// below the ray. Returns the new column, distance and axis crossed when it moved, or None
-    /// when the ray is done (past max_t, out of the world, above every block).
-    #[allow(clippy::option_option)]
-    fn skip_groups(&self, world: &World, cx: i32, cz: i32, t: f32) -> Option<Option<(i32, i32, f32, usize)>> {
-        let (o, d) = (self.o, self.d);
+    /// below the ray `d` (with `inv_x`, `inv_z` its reciprocals). Returns the new column,
+    /// distance and axis crossed when it moved, or None when the ray is done (past max_t, out
+    /// of the world, above every block). The ray comes as scalars, which travel in registers:
+    /// a `&Ray` here made every ray store its struct, though few rays come here.
+    #[allow(clippy::option_option, clippy::too_many_arguments)]
+    fn skip_groups(&self, [dx, dy, dz]: [f32; 3], inv_x: f32, inv_z: f32, cx: i32, cz: i32, t: f32) -> Option<Option<(i32, i32, f32, usize)>> {
+        let (world, o, d, inv) = (self.world, self.o, [dx, dy, dz], [inv_x, 0.0, inv_z]);
+        let falling = dy < 0.0;
         let step = [sign(d[0]), 0, sign(d[2])];
         let mut level = 1usize;
         let mut moved = false;
@@ -231,10 +234,10 @@ impl Ray {
             let top = world.top_above(level, *cx, *cz);
             let y_enter = o[1] + d[1] * *t;
             let clear = y_enter >= top && {
-                let tex = exit_t(step[0], kx, size, o[0], self.inv[0]);
-                let tez = exit_t(step[2], kz, size, o[2], self.inv[2]);
+                let tex = exit_t(step[0], kx, size, o[0], inv[0]);
+                let tez = exit_t(step[2], kz, size, o[2], inv[2]);
                 let t_exit = fmax(fmin(tex, tez), *t);
-                !self.falling || o[1] + d[1] * fmin(t_exit, self.max_t) >= top
+                !falling || o[1] + d[1] * fmin(t_exit, self.max_t) >= top
             };
             if !clear {
                 if level == 2 {
@@ -243,11 +246,11 @@ impl Ray {
                 }
                 return Some(moved.then_some((*cx, *cz, *t, *axis)));
             }
-            if !self.falling && y_enter >= self.above_all {
+            if !falling && y_enter >= self.above_all {
                 return None;
             }
-            let tex = exit_t(step[0], kx, size, o[0], self.inv[0]);
-            let tez = exit_t(step[2], kz, size, o[2], self.inv[2]);
+            let tex = exit_t(step[0], kx, size, o[0], inv[0]);
+            let tez = exit_t(step[2], kz, size, o[2], inv[2]);
             let (t_exit, exit_axis) = if tez < tex { (tez, 2) } else { (tex, 0) };
             let t_exit = fmax(t_exit, *t);
             if t_exit > self.max_t {
