@@ -12,6 +12,7 @@
 //! any segment where φ > 0), with no trigonometry.
 
 use crate::grid::{World, LEVEL_SHIFTS};
+use crate::raycast::trunc_i;
 
 /// Most bins in a frame (four per pixel column of a 256-wide frame).
 const MAX_BINS: usize = 1024;
@@ -211,7 +212,7 @@ impl Horizon {
             return false;
         }
         // SAFETY: 0 <= b < bins <= MAX_BINS.
-        let need = unsafe { *self.need.get_unchecked(b as usize) };
+        let need = unsafe { *self.need.get_unchecked(trunc_i(b) as usize) };
         d[1] > need * (d[0] * d[0] + d[2] * d[2]).sqrt()
     }
 }

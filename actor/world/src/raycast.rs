@@ -166,7 +166,7 @@ fn in_gap(gap: [f32; 2], y_low: f32, y_high: f32) -> bool {
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn scan(cells: &[Block], base: usize, top: f32, y_enter: f32, y_leave: f32, see_through: Block, ray: &Ray, t: f32, axis: usize) -> Option<(i32, f32, usize, Block)> {
-    let top_cell = top as i32 - 1;
+    let top_cell = trunc_i(top) - 1;
     let solid = |y: i32| -> Option<Block> {
         let b = if y < 0 {
             blocks::BEDROCK
@@ -314,14 +314,53 @@ fn fmin(a: f32, b: f32) -> f32 {
     if a < b { a } else { b }
 }
 
-/// `floor` without a libm call (the x86-64 baseline has no rounding instruction).
+/// `floor` without a libm call (the x86-64 baseline has no rounding instruction). Exact for
+/// |x| < 2^31; beyond that, and for NaN, some value, never a panic (see `trunc_i`).
 #[inline]
 pub(crate) fn floor_i(x: f32) -> i32 {
-    let i = x as i32;
-    if (i as f32) > x { i - 1 } else { i }
+    let i = trunc_i(x);
+    i.wrapping_sub(((i as f32) > x) as i32)
+}
+
+/// `x` truncated toward zero, for |x| < 2^31; beyond that, and for NaN, i32::MIN on x86-64.
+/// There it is one `cvttss2si`, where `as` adds four instructions to saturate and to map NaN
+/// to 0: the renderer converts several values a pixel, all bounded by the world and the view
+/// distance, and no caller indexes memory unchecked with a result it has not range-checked.
+#[inline]
+pub(crate) fn trunc_i(x: f32) -> i32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_cvttss_si32, _mm_set_ss};
+        // SAFETY: SSE is part of the x86-64 baseline, so these instructions always exist; the
+        // conversion itself is defined for every input.
+        unsafe { _mm_cvttss_si32(_mm_set_ss(x)) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        x as i32
+    }
 }
 
 #[inline]
 fn sign(x: f32) -> i32 {
     (x > 0.0) as i32 - (x < 0.0) as i32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floor_i_is_floor_where_it_is_used_and_never_panics_elsewhere() {
+        let mut xs: Vec<f32> = (-40_000..40_000).map(|i| i as f32 / 64.0).collect();
+        xs.extend([-0.0, 1e-30, -1e-30, 0.999_999_94, -0.999_999_94, 8_388_607.5, -8_388_607.5, 2.1e9, -2.1e9]);
+        for x in xs {
+            assert_eq!(floor_i(x), x.floor() as i32, "floor of {x}");
+            assert_eq!(trunc_i(x), x as i32, "truncation of {x}");
+        }
+        // Out of range: some value (checked callers discard it), but no overflow panic.
+        for x in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 3e9, -3e9, -1e30] {
+            let _ = (floor_i(x), trunc_i(x));
+        }
+    }
 }

@@ -9,7 +9,7 @@ use crate::blocks;
 use crate::entities::Sheep;
 use crate::grid::World;
 use crate::horizon::Horizon;
-use crate::raycast::floor_i;
+use crate::raycast::{floor_i, trunc_i};
 pub use crate::raycast::{trace, Hit, Tracer};
 use crate::semantic;
 use crate::texture::{self, Textures, FACE_BOTTOM, FACE_SIDE, FACE_TOP, LEVELS};
@@ -325,10 +325,11 @@ fn mix(a: [f32; 3], b: [f32; 3], k: f32) -> [f32; 3] {
     [a[0] + (b[0] - a[0]) * k, a[1] + (b[1] - a[1]) * k, a[2] + (b[2] - a[2]) * k]
 }
 
-/// Colours are in 0..=255 by construction, so the plain integer cast is exact.
+/// Colours are in 0..=255 by construction, so truncating is exact (`trunc_i`: without the
+/// saturating cast's checks).
 #[inline]
 fn to_u8(c: [f32; 3]) -> [u8; 3] {
-    [c[0] as i32 as u8, c[1] as i32 as u8, c[2] as i32 as u8]
+    [trunc_i(c[0]) as u8, trunc_i(c[1]) as u8, trunc_i(c[2]) as u8]
 }
 
 #[inline]
