@@ -110,8 +110,8 @@ impl<'w> Tracer<'w> {
             // and `col` is its column index.
             let top = unsafe { *tops.get_unchecked(col as usize) };
             // SAFETY: as for `tops`, which has the same length.
-            // `&`, not `&&` (here, in `in_gap` and for the group below): one branch for the
-            // whole test instead of two, which timed faster (docs/world.md, session 29).
+            // `&`, not `&&` (here, in `in_gap` and for the group below): LLVM picks the
+            // branches, and this form timed faster (docs/world.md, session 29).
             if (y_low < top) & !in_gap(unsafe { *gaps.get_unchecked(col as usize) }, y_low, if ray.falling { y_enter } else { y_leave }) {
                 let found = scan(cells, col as usize * h, top, y_enter, y_leave, see_through, &ray, t, axis);
                 if let Some((y, t_hit, ax, b)) = found {
