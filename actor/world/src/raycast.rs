@@ -217,8 +217,8 @@ impl Tracer<'_> {
     /// From column (cx, cz) at distance t, crosses 4×4 and 16×16 column groups that lie wholly
     /// below the ray `d` (with `inv_x`, `inv_z` its reciprocals). Returns the new column,
     /// distance and axis crossed when it moved, or None when the ray is done (past max_t, out
-    /// of the world, above every block). The ray comes as scalars, which travel in registers:
-    /// a `&Ray` here made every ray store its struct, though few rays come here.
+    /// of the world, above every block). The ray comes by value, not as a `&Ray`, which made
+    /// every ray store its whole struct though few rays come here.
     #[allow(clippy::option_option, clippy::too_many_arguments)]
     fn skip_groups(&self, [dx, dy, dz]: [f32; 3], inv_x: f32, inv_z: f32, cx: i32, cz: i32, t: f32) -> Option<Option<(i32, i32, f32, usize)>> {
         let (world, o, d, inv) = (self.world, self.o, [dx, dy, dz], [inv_x, 0.0, inv_z]);
