@@ -249,11 +249,12 @@ impl Renderer {
         let rot = s.rotation();
         let (centre, radius) = s.bounding_sphere(rot);
         let m = [centre[0] - cam.eye[0], centre[1] - cam.eye[1], centre[2] - cam.eye[2]];
-        let near = dot(m, m).sqrt() - radius;
+        let m2 = dot(m, m);
+        let near = m2.sqrt() - radius;
         if near > max_t {
             return;
         }
-        let outside = dot(m, m) - radius * radius;
+        let outside = m2 - radius * radius;
         let Some([x0, x1, y0, y1]) = self.screen_rect(s, rot, cam, b) else { return };
         let (f, r, u) = b;
         let fog_scale = 1.0 / (max_t - fog_start);

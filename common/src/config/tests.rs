@@ -39,80 +39,90 @@ fn wrong_type_names_key_and_value() {
     assert!(e.contains("replay.batch") && e.contains("sixteen"), "{e}");
 }
 
+/// The tiny preset with `sets` over it. Refusals are tested from it: the cpu preset (the
+/// default) has the exploration head and the detector on, which other options then conflict with.
+fn tiny<S: AsRef<str>>(sets: &[S]) -> Result<Config, ConfigError> {
+    Config::load(Some("tiny"), None, &sets.iter().map(|s| s.as_ref().to_string()).collect::<Vec<_>>())
+}
+
+/// The one-line error for `sets` over the tiny preset.
+fn refused<S: AsRef<str>>(sets: &[S]) -> String {
+    tiny(sets).unwrap_err().to_string()
+}
+
 #[test]
 fn impossible_values_are_refused() {
-    // From the tiny preset: the cpu preset (the default) has the exploration head and detector on.
-    let e = Config::load(Some("tiny"), None, &["replay.batch=0".into()]).unwrap_err().to_string();
+    let e = refused(&["replay.batch=0"]);
     assert!(e.contains("replay.batch = 0") && e.contains("between"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["world.task=\"diamonds\"".into()]).unwrap_err().to_string();
+    let e = refused(&["world.task=\"diamonds\""]);
     assert!(e.contains("world.task") && e.contains("diamonds") && e.contains("wool"), "{e}");
     let e = Config::load(Some("huge"), None, &[]).unwrap_err().to_string();
     assert!(e.contains("huge") && e.contains("tiny"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["annotator.collect_face_target=1.5".into()]).unwrap_err().to_string();
+    let e = refused(&["annotator.collect_face_target=1.5"]);
     assert!(e.contains("annotator.collect_face_target") && e.contains("1.5") && e.contains("[0, 1]"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["annotator.train_zoom=0.95".into()]).unwrap_err().to_string();
+    let e = refused(&["annotator.train_zoom=0.95"]);
     assert!(e.contains("annotator.train_zoom") && e.contains("0.95") && e.contains("[0, 0.9]"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["annotator.unet_smooth=-1".into()]).unwrap_err().to_string();
+    let e = refused(&["annotator.unet_smooth=-1"]);
     assert!(e.contains("annotator.unet_smooth") && e.contains("-1") && e.contains("[0, 8]"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["annotator.train_peak_from=1".into()]).unwrap_err().to_string();
+    let e = refused(&["annotator.train_peak_from=1"]);
     assert!(e.contains("annotator.train_peak_from") && e.contains("[0, 0.95]"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["annotator.unet_stem=300".into()]).unwrap_err().to_string();
+    let e = refused(&["annotator.unet_stem=300"]);
     assert!(e.contains("annotator.unet_stem") && e.contains("300"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["annotator.unet_pixel=300".into()]).unwrap_err().to_string();
+    let e = refused(&["annotator.unet_pixel=300"]);
     assert!(e.contains("annotator.unet_pixel") && e.contains("300"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["annotator.unet_pos=8".into()]).unwrap_err().to_string();
+    let e = refused(&["annotator.unet_pos=8"]);
     assert!(e.contains("annotator.unet_pos") && e.contains("unet_pixel"), "{e}");
-    Config::load(Some("tiny"), None, &["annotator.unet_pos=8".into(), "annotator.unet_pixel=8".into()]).unwrap();
-    let e = Config::load(Some("tiny"), None, &["annotator.fine_top_k=4".into(), "annotator.fine_window_frac=0".into()]).unwrap_err().to_string();
+    tiny(&["annotator.unet_pos=8", "annotator.unet_pixel=8"]).unwrap();
+    let e = refused(&["annotator.fine_top_k=4", "annotator.fine_window_frac=0"]);
     assert!(e.contains("annotator.fine_top_k = 4") && e.contains("fine_window_frac"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["annotator.fine_top_k=82".into()]).unwrap_err().to_string();
+    let e = refused(&["annotator.fine_top_k=82"]);
     assert!(e.contains("annotator.fine_top_k = 82") && e.contains("81"), "{e}");
     // The cpu preset has the exploration head, so zoom crops are refused there.
     let e = Config::load(Some("cpu"), None, &["annotator.train_zoom=0.3".into()]).unwrap_err().to_string();
     assert!(e.contains("annotator.unet_explore") && e.contains("train_zoom"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["annotator.unet_explore=true".into(), "annotator.train_zoom=0.3".into()]).unwrap_err().to_string();
+    let e = refused(&["annotator.unet_explore=true", "annotator.train_zoom=0.3"]);
     assert!(e.contains("annotator.unet_explore") && e.contains("train_zoom"), "{e}");
-    Config::load(Some("tiny"), None, &["annotator.unet_explore=true".into(), "annotator.train_zoom=0".into()]).unwrap();
-    let e = Config::load(Some("tiny"), None, &["annotator.train_share_loss=1".into()]).unwrap_err().to_string();
+    tiny(&["annotator.unet_explore=true", "annotator.train_zoom=0"]).unwrap();
+    let e = refused(&["annotator.train_share_loss=1"]);
     assert!(e.contains("annotator.train_share_loss = 1") && e.contains("unet_explore"), "{e}");
     let explore = |extra: &str| vec!["annotator.unet_explore=true".to_string(), "annotator.train_zoom=0".into(), extra.into()];
-    let e = Config::load(Some("tiny"), None, &explore("annotator.train_share_loss=-1")).unwrap_err().to_string();
+    let e = refused(&explore("annotator.train_share_loss=-1"));
     assert!(e.contains("annotator.train_share_loss = -1") && e.contains("[0, 100]"), "{e}");
-    Config::load(Some("tiny"), None, &explore("annotator.train_share_loss=1")).unwrap();
-    let e = Config::load(Some("tiny"), None, &["annotator.unet_detector=16".into()]).unwrap_err().to_string();
+    tiny(&explore("annotator.train_share_loss=1")).unwrap();
+    let e = refused(&["annotator.unet_detector=16"]);
     assert!(e.contains("annotator.unet_detector = 16") && e.contains("unet_explore"), "{e}");
-    Config::load(Some("tiny"), None, &explore("annotator.unet_detector=16")).unwrap();
-    let e = Config::load(Some("tiny"), None, &explore("annotator.unet_detector_gate=true")).unwrap_err().to_string();
+    tiny(&explore("annotator.unet_detector=16")).unwrap();
+    let e = refused(&explore("annotator.unet_detector_gate=true"));
     assert!(e.contains("annotator.unet_detector_gate = true") && e.contains("unet_detector > 0"), "{e}");
     for k in ["4", "33"] {
-        let e = Config::load(Some("tiny"), None, &explore(&format!("annotator.unet_detector_context={k}"))).unwrap_err().to_string();
+        let e = refused(&explore(&format!("annotator.unet_detector_context={k}")));
         assert!(e.contains(&format!("annotator.unet_detector_context = {k}")) && e.contains("odd"), "{e}");
     }
-    let e = Config::load(Some("tiny"), None, &explore("annotator.unet_detector_context=5")).unwrap_err().to_string();
+    let e = refused(&explore("annotator.unet_detector_context=5"));
     assert!(e.contains("unet_detector > 0"), "{e}");
     for v in ["0.5", "5", "nan"] {
         let mut pw = explore("annotator.unet_detector=16");
         pw.push(format!("annotator.unet_detector_power={v}"));
-        let e = Config::load(Some("tiny"), None, &pw).unwrap_err().to_string();
+        let e = refused(&pw);
         assert!(e.contains("annotator.unet_detector_power") && e.contains("[1, 4]"), "{e}");
     }
-    let e = Config::load(Some("tiny"), None, &explore("annotator.unet_detector_power=2")).unwrap_err().to_string();
+    let e = refused(&explore("annotator.unet_detector_power=2"));
     assert!(e.contains("unet_detector > 0"), "{e}");
     for v in ["3", "7"] {
-        let e = Config::load(Some("tiny"), None, &[format!("annotator.unet_detector_bits={v}")]).unwrap_err().to_string();
+        let e = refused(&[format!("annotator.unet_detector_bits={v}")]);
         assert!(e.contains(&format!("annotator.unet_detector_bits = {v}")) && e.contains("4 to 6"), "{e}");
     }
     let mut ctx = explore("annotator.unet_detector=16");
     ctx.push("annotator.unet_detector_context=5".into());
-    Config::load(Some("tiny"), None, &ctx).unwrap();
-    let e = Config::load(Some("tiny"), None, &["annotator.unet_stem_layers=0".into()]).unwrap_err().to_string();
+    tiny(&ctx).unwrap();
+    let e = refused(&["annotator.unet_stem_layers=0"]);
     assert!(e.contains("annotator.unet_stem_layers = 0") && e.contains("1 to 3"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["nonsense".into()]).unwrap_err().to_string();
+    let e = refused(&["nonsense"]);
     assert!(e.contains("section.key=value"), "{e}");
-    let e = Config::load(Some("tiny"), None, &["replay.reward_share=1.5".into()]).unwrap_err().to_string();
+    let e = refused(&["replay.reward_share=1.5"]);
     assert!(e.contains("replay.reward_share = 1.5") && e.contains("[0, 1]"), "{e}");
-    let both = ["actor.terminal_on_success=true".into(), "actor.extend_past_done=true".into()];
-    let e = Config::load(Some("tiny"), None, &both).unwrap_err().to_string();
+    let both = ["actor.terminal_on_success=true", "actor.extend_past_done=true"];
+    let e = refused(&both);
     assert!(e.contains("actor.terminal_on_success") && e.contains("extend_past_done"), "{e}");
 }
 
